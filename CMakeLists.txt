@@ -1,0 +1,63 @@
+cmake_minimum_required(VERSION 3.20)
+project(rigsolve VERSION 0.1.0 LANGUAGES CXX)
+
+# Tests, tools, examples and benchmarks default on only when rigsolve is the top-level project,
+# so that add_subdirectory() users get just the libraries.
+set(RIGSOLVE_TOP_LEVEL OFF)
+if(CMAKE_SOURCE_DIR STREQUAL PROJECT_SOURCE_DIR)
+  set(RIGSOLVE_TOP_LEVEL ON)
+endif()
+option(RIGSOLVE_BUILD_TESTS "Build the unit tests" ${RIGSOLVE_TOP_LEVEL})
+option(RIGSOLVE_BUILD_TOOLS "Build the rigsolve command" ${RIGSOLVE_TOP_LEVEL})
+option(RIGSOLVE_BUILD_BENCH "Build the benchmarks" ${RIGSOLVE_TOP_LEVEL})
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+find_program(RIGSOLVE_CCACHE ccache)
+if(RIGSOLVE_CCACHE AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${RIGSOLVE_CCACHE})
+endif()
+
+include(GNUInstallDirs)
+include(cmake/RigsolveModule.cmake)
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(TinyGLTF REQUIRED)
+
+add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+
+add_subdirectory(rig)
+add_subdirectory(skin)
+add_subdirectory(io)
+
+# Umbrella target.
+add_library(rigsolve INTERFACE)
+add_library(rigsolve::rigsolve ALIAS rigsolve)
+target_link_libraries(rigsolve INTERFACE rigsolve::rig rigsolve::skin rigsolve::io)
+set_target_properties(rigsolve PROPERTIES EXPORT_NAME rigsolve)
+
+if(RIGSOLVE_BUILD_TOOLS)
+  add_subdirectory(tools)
+endif()
+if(RIGSOLVE_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+
+# Install: headers, libraries and a CMake config package for find_package(rigsolve).
+install(TARGETS rigsolve EXPORT rigsolveTargets)
+install(EXPORT rigsolveTargets NAMESPACE rigsolve:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/rigsolve)
+include(CMakePackageConfigHelpers)
+configure_package_config_file(cmake/rigsolveConfig.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/rigsolveConfig.cmake
+  INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/rigsolve)
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/rigsolveConfigVersion.cmake
+  COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/rigsolveConfig.cmake
+  ${CMAKE_CURRENT_BINARY_DIR}/rigsolveConfigVersion.cmake
+  DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/rigsolve)

@@ -1,0 +1,120 @@
+// glTF 2.0 in and out (.gltf and .glb), through Debian's tinygltf; no tinygltf type leaves io/.
+//
+//   Result<GltfDocument> doc = ReadGltf("CesiumMan.glb");
+//   if (!doc.ok()) { std::cerr << doc.status().message() << "\n"; return 1; }
+//   const Skin& skin = doc->skins[0];
+//   Pose pose = RestPose(skin.skeleton);
+//   SampleAnimation(doc->animations[0], skin.skeleton, 0.5, &pose);
+//   ... skin doc->meshes[m].primitives[p] with the pose (see skin/lbs.h) ...
+//   RIGSOLVE_RETURN_IF_ERROR(WriteGlb("out.glb", *doc));
+//
+// What the reader builds, following the spec:
+// - One Skin per glTF skin. Its Skeleton holds the skin's joints *and* every non-joint node between them
+//   and the scene root (their transforms count in world space), depth-first; source_index(j) is the glTF
+//   node index. Joints without inverseBindMatrices get the identity; the extra ancestors too.
+// - One Mesh per node that has both `mesh` and `skin`, in node order; its primitives (triangles only)
+//   with POSITION (bind-time model space), NORMAL if present, indices, and every JOINTS_n / WEIGHTS_n set
+//   merged into k = 4n influences per vertex, joint indices remapped from skin.joints slots to skeleton
+//   joints. The skinned mesh node's own transform is ignored, as the spec requires, so skinning with the
+//   skeleton's model space gives glTF world space. Meshes without a skin are not read (counted only).
+// - Every animation, channels targeting nodes by index (translation / rotation / scale; morph-target
+//   weights are skipped with a diagnostic), sampled by rigsolve::SampleAnimation.
+// - Sparse accessors are applied; normalized integer components are decoded; every accessor's extent is
+//   checked against its buffer view and buffer.
+//
+// ReadGltf fails (message names the file and the item) on: an unreadable file; a truncated or corrupt
+// .glb; JSON that is not glTF; an accessor, buffer view or sparse block past the end of its buffer; an
+// index (node, accessor, buffer view, skin, mesh, sampler) out of range; NaN/Inf in positions, normals,
+// matrices, node transforms or animation keys; a node matrix that is not a TRS (shear, projective); a
+// node hierarchy with a cycle or a node with two parents; a skin whose joints do not share one root;
+// JOINTS_n indices past skin.joints; negative weights; animation key times that are not increasing, or
+// sampler input/output counts that disagree; more than `max_accessor_elements` in one accessor.
+// Weights that do not sum to one are *not* an error: they are counted in diagnostics (and the `pose`
+// command renormalises them with a warning).
+#pragma once
+
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "rigsolve/rig/animation.h"
+#include "rigsolve/rig/skeleton.h"
+#include "rigsolve/rig/status.h"
+#include "rigsolve/rig/types.h"
+#include "rigsolve/skin/skin_weights.h"
+
+namespace rigsolve {
+
+struct MeshPrimitive {
+  Points3d positions;              // V x 3, bind-time model space
+  Points3d normals;                // V x 3, or 0 rows when the file has none
+  std::vector<uint32_t> indices;   // F x 3 triangle corners (empty for a non-indexed primitive)
+  SkinWeights weights;             // V x k, skeleton joint indices; empty for a static mesh
+  int influence_sets = 0;          // how many JOINTS_n/WEIGHTS_n pairs the file held
+};
+
+struct Mesh {
+  std::string name;
+  int skin = -1;  // index into GltfDocument::skins, or -1 for a static (already posed) mesh
+  std::vector<MeshPrimitive> primitives;
+};
+
+struct Skin {
+  std::string name;
+  Skeleton skeleton;
+  // For each glTF skin.joints slot, its skeleton joint (the reader's remap; empty for written skins).
+  std::vector<int> joint_of_slot;
+};
+
+// A spec violation or a feature skipped while reading: a Khronos-validator-like code and a message.
+struct Diagnostic {
+  std::string code;     // e.g. "WEIGHTS_NON_NORMALIZED", "MORPH_WEIGHTS_SKIPPED"
+  std::string message;
+};
+
+struct GltfDocument {
+  std::vector<Skin> skins;
+  std::vector<Mesh> meshes;
+  std::vector<Animation> animations;
+  std::vector<Diagnostic> diagnostics;
+  int num_static_meshes = 0;  // meshes (node instances) without a skin, not read
+};
+
+struct GltfReadOptions {
+  // Upper bound on elements in one accessor, checked before anything is allocated.
+  int64_t max_accessor_elements = int64_t{1} << 26;
+};
+
+Result<GltfDocument> ReadGltf(const std::string& path, const GltfReadOptions& options = {});
+// From bytes in memory; `base_dir` resolves external buffer URIs (empty: external URIs are an error).
+Result<GltfDocument> ReadGltfFromMemory(std::span<const uint8_t> bytes, const std::string& base_dir,
+                                        const GltfReadOptions& options = {});
+
+struct GltfWriteOptions {
+  // Influences are written 4 per JOINTS_n/WEIGHTS_n set: the top 4 * influence_sets of each vertex,
+  // renormalised. 1 gives the common JOINTS_0/WEIGHTS_0 only.
+  int influence_sets = 1;
+  std::string generator = "rigsolve";
+};
+
+// Writes a .glb: every skin's skeleton as a node tree (node per joint, in skeleton order; a skeleton with
+// several roots gets one extra identity root node, since glTF wants a common root), each mesh as a root
+// node (skinned when mesh.skin >= 0), every animation with its channels retargeted to the written nodes
+// (channels whose target is in no skeleton are dropped; animations left empty are not written; rotation
+// keys are normalised). POSITION min/max are filled. The output passes the Khronos validator with 0
+// errors. WriteGlb writes a temporary file beside `path` and renames it into place.
+// Fails, before writing anything, with kOutOfRange when a mesh's skin is neither -1 nor a valid skin or
+// a triangle index is >= V; with the weights' own Validate() status when they fail it; with kIoError
+// when the OS refuses the write; and with kInvalidArgument when: influence_sets is outside 1-16; a skin's
+// skeleton is empty; a mesh has no primitives or a primitive no vertices; positions, normals, transforms
+// or keys hold NaN/Inf or values beyond float range; normals do not match the vertex count or are zero;
+// a skinned primitive has no weights, weights for another vertex count, or a vertex whose weights are
+// all zero; a non-indexed vertex count or an index count is not a multiple of 3; an animation fails
+// Validate(), has negative key times, key times that collide once rounded to float, or a zero rotation;
+// a name is not valid UTF-8.
+Status WriteGlb(const std::string& path, const GltfDocument& document, const GltfWriteOptions& options = {});
+// The same bytes, in memory.
+Result<std::vector<uint8_t>> WriteGlbToMemory(const GltfDocument& document, const GltfWriteOptions& options = {});
+
+}  // namespace rigsolve

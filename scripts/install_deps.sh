@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# Installs what rigsolve needs from Debian 12 packages (and the Khronos validator from npm), once:
+# packages already present are not touched, so this is cheap to run again.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+packages=(
+  build-essential cmake ninja-build ccache git
+  libeigen3-dev libceres-dev libtinygltf-dev nlohmann-json3-dev libcli11-dev
+  libgtest-dev libgmock-dev libbenchmark-dev
+  python3 python3-numpy
+  nodejs npm
+)
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if ((${#missing[@]})); then
+  echo "rigsolve: installing ${missing[*]}"
+  SUDO=""
+  [[ $(id -u) -ne 0 ]] && SUDO=sudo
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+fi
+
+# The Khronos glTF validator (a Node.js library) that the tests run on every .glb they write.
+if [[ ! -d tools/gltf_validator/node_modules/gltf-validator ]]; then
+  echo "rigsolve: installing the Khronos glTF validator (npm ci)"
+  npm ci --prefix tools/gltf_validator --no-audit --no-fund --loglevel=error >/dev/null
+fi

@@ -1,0 +1,9 @@
+#!/usr/bin/env bash
+# Quick start, part 2: build (release preset) and run the whole test suite through CTest.
+# Extra arguments go to ctest (e.g. -R gltf).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/install_deps.sh
+cmake --preset release >/dev/null
+cmake --build --preset release
+ctest --preset release "$@"

@@ -1,0 +1,113 @@
+#include "cli_util.h"
+
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <iostream>
+
+namespace rigsolve::cli {
+
+int Fail(const std::string& message) {
+  std::cerr << "rigsolve: " << message << "\n";
+  return 1;
+}
+
+void Warn(const std::string& message) { std::cerr << "rigsolve: warning: " << message << "\n"; }
+
+namespace {
+bool SameFile(const std::string& a, const std::string& b) {
+  struct stat sa, sb;
+  if (stat(a.c_str(), &sa) != 0 || stat(b.c_str(), &sb) != 0) return false;
+  return sa.st_dev == sb.st_dev && sa.st_ino == sb.st_ino;
+}
+}  // namespace
+
+Status WriteFileAtomically(const std::string& path, const std::vector<std::string>& inputs,
+                           const std::function<Status(const std::string& temp_path)>& write) {
+  for (const std::string& input : inputs) {
+    if (SameFile(path, input)) return InvalidArgument(path + ": refusing to overwrite the input file");
+  }
+  const std::string temp = path + ".tmp." + std::to_string(getpid());
+  Status s = write(temp);
+  if (s.ok() && std::rename(temp.c_str(), path.c_str()) != 0) {
+    s = IoError(path + ": cannot rename the finished output into place: " + std::strerror(errno));
+  }
+  if (!s.ok()) {
+    std::remove(temp.c_str());
+    // Name the output the user asked for, not the temporary file.
+    std::string message = s.message();
+    for (size_t at; (at = message.find(temp)) != std::string::npos;) message.replace(at, temp.size(), path);
+    s = Status(s.code(), message);
+  }
+  return s;
+}
+
+Result<double> ParseTime(const std::string& text) {
+  try {
+    size_t used = 0;
+    const double t = std::stod(text, &used);
+    if (used != text.size() || !std::isfinite(t)) throw std::invalid_argument(text);
+    return t;
+  } catch (const std::exception&) {
+    return InvalidArgument("time '" + text + "' is not a finite number of seconds");
+  }
+}
+
+Result<std::vector<double>> ParseTimeRange(const std::string& text) {
+  const size_t a = text.find(':'), b = a == std::string::npos ? a : text.find(':', a + 1);
+  if (b == std::string::npos) return InvalidArgument("time range '" + text + "' is not A:B:STEP");
+  Result<double> start = ParseTime(text.substr(0, a)), end = ParseTime(text.substr(a + 1, b - a - 1)),
+                 step = ParseTime(text.substr(b + 1));
+  if (!start.ok() || !end.ok() || !step.ok()) return InvalidArgument("time range '" + text + "' is not A:B:STEP with numbers");
+  if (!(*step > 0)) return InvalidArgument("time range '" + text + "': STEP must be positive");
+  if (*end < *start) return InvalidArgument("time range '" + text + "': B is before A");
+  const double n = std::floor((*end - *start) / *step + 1e-9);
+  if (n >= 100000) return InvalidArgument("time range '" + text + "' has more than 100000 times");
+  std::vector<double> times;
+  for (int i = 0; i <= static_cast<int>(n); ++i) times.push_back(*start + i * *step);
+  return times;
+}
+
+std::string Extension(const std::string& path) {
+  const size_t dot = path.find_last_of('.'), slash = path.find_last_of('/');
+  if (dot == std::string::npos || (slash != std::string::npos && dot < slash)) return "";
+  std::string ext = path.substr(dot);
+  for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return ext;
+}
+
+std::string FramePath(const std::string& path, int frame) {
+  const std::string ext = Extension(path);
+  char suffix[32];
+  std::snprintf(suffix, sizeof(suffix), "_%04d", frame);
+  return path.substr(0, path.size() - ext.size()) + suffix + path.substr(path.size() - ext.size());
+}
+
+Status WriteObj(const std::string& path, const std::vector<Points3d>& positions,
+                const std::vector<std::vector<uint32_t>>& indices) {
+  FILE* f = std::fopen(path.c_str(), "w");
+  if (!f) return IoError(path + ": cannot open for writing: " + std::strerror(errno));
+  std::fprintf(f, "# rigsolve pose\n");
+  for (const Points3d& p : positions) {
+    for (Eigen::Index v = 0; v < p.rows(); ++v) std::fprintf(f, "v %.9g %.9g %.9g\n", p(v, 0), p(v, 1), p(v, 2));
+  }
+  size_t base = 1;
+  for (size_t part = 0; part < positions.size(); ++part) {
+    const auto& idx = indices[part];
+    const size_t corners = idx.empty() ? static_cast<size_t>(positions[part].rows()) / 3 * 3 : idx.size();
+    for (size_t c = 0; c + 2 < corners + 0 && c + 2 < corners; c += 3) {
+      auto at = [&](size_t i) { return base + (idx.empty() ? i : idx[i]); };
+      std::fprintf(f, "f %zu %zu %zu\n", at(c), at(c + 1), at(c + 2));
+    }
+    base += positions[part].rows();
+  }
+  const bool ok = std::ferror(f) == 0;
+  if (std::fclose(f) != 0 || !ok) return IoError(path + ": write failed");
+  return Status::Ok();
+}
+
+}  // namespace rigsolve::cli

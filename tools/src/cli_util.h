@@ -1,0 +1,36 @@
+// Helpers shared by the subcommands: safe output files, argument parsing, OBJ writing.
+#pragma once
+
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "rigsolve/rig/status.h"
+#include "rigsolve/rig/types.h"
+
+namespace rigsolve::cli {
+
+// Prints "rigsolve: <message>" to stderr and returns 1, the bad-input exit code.
+int Fail(const std::string& message);
+void Warn(const std::string& message);
+
+// Writes through `write` into a temporary file beside `path`, then renames it into place, so that a
+// failure never leaves a half-written output. Refuses to overwrite any of `inputs` (same file on disk).
+Status WriteFileAtomically(const std::string& path, const std::vector<std::string>& inputs,
+                           const std::function<Status(const std::string& temp_path)>& write);
+
+// "1.5" -> 1.5; fails on anything that is not one finite number.
+Result<double> ParseTime(const std::string& text);
+// "A:B:STEP" -> A, A+STEP, ..., up to B inclusive (within 1e-9 STEP); STEP > 0, at most 100000 times.
+Result<std::vector<double>> ParseTimeRange(const std::string& text);
+
+// "out.obj" with frame 3 -> "out_0003.obj".
+std::string FramePath(const std::string& path, int frame);
+std::string Extension(const std::string& path);  // lower case, with the dot; "" when none
+
+// OBJ text: "v x y z" (%.9g) for every vertex of every part in order, then "f" lines (1-based) for the
+// parts' triangles. `indices[i]` may be empty (non-indexed triangles: consecutive vertex triples).
+Status WriteObj(const std::string& path, const std::vector<Points3d>& positions,
+                const std::vector<std::vector<uint32_t>>& indices);
+
+}  // namespace rigsolve::cli

@@ -1,0 +1,52 @@
+// rigsolve pose FILE [--animation N|NAME] [--time T | --times A:B:STEP] [--method lbs] -o OUT.obj|OUT.glb
+#include <iostream>
+
+#include "cli_util.h"
+#include "commands.h"
+#include "posing.h"
+
+namespace rigsolve::cli {
+int RunPose(const PoseOptions& options) {
+  const std::string ext = Extension(options.output);
+  if (ext != ".obj" && ext != ".glb") return Fail(options.output + ": the output must end in .obj or .glb");
+  Result<GltfDocument> doc = ReadGltf(options.file);
+  if (!doc.ok()) return Fail(doc.status().message());
+  if (doc->meshes.empty()) return Fail(options.file + ": has no skinned mesh to pose");
+
+  std::vector<double> times;
+  bool range = false;
+  if (!options.times.empty()) {
+    Result<std::vector<double>> r = ParseTimeRange(options.times);
+    if (!r.ok()) return Fail(options.file + ": " + r.status().message());
+    times = *r;
+    range = true;
+  } else if (!options.time.empty()) {
+    Result<double> t = ParseTime(options.time);
+    if (!t.ok()) return Fail(options.file + ": " + t.status().message());
+    times = {*t};
+  }
+  int animation = -1;  // the rest pose unless a time or an animation is asked for
+  if (!times.empty() || !options.animation.empty()) {
+    Result<int> a = FindAnimation(*doc, options.animation);
+    if (!a.ok()) return Fail(options.file + ": " + a.status().message());
+    animation = *a;
+    if (animation < 0) Warn(options.file + " has no animation; writing the rest pose");
+  }
+  if (times.empty()) times = {0.0};
+
+  Result<PosableDocument> posable = PreparePosing(*doc);
+  if (!posable.ok()) return Fail(options.file + ": " + posable.status().message());
+  for (size_t i = 0; i < times.size(); ++i) {
+    Result<PosedPrimitives> posed = PoseAt(*posable, animation, times[i]);
+    if (!posed.ok()) return Fail(options.file + ": " + posed.status().message());
+    const std::string path = range ? FramePath(options.output, static_cast<int>(i)) : options.output;
+    Status s = WriteFileAtomically(path, {options.file}, [&](const std::string& temp) {
+      if (ext == ".obj") return WriteObj(temp, posed->positions, posed->indices);
+      return WriteGlb(temp, PosedDocument(*doc, *posed));
+    });
+    if (!s.ok()) return Fail(s.message());
+  }
+  return 0;
+}
+
+}  // namespace rigsolve::cli
