@@ -9,12 +9,15 @@ packages=(
   libeigen3-dev libceres-dev libtinygltf-dev nlohmann-json3-dev libcli11-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   python3 python3-numpy
-  nodejs npm
 )
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
+# Node.js and npm by command: some images ship a Node.js build that bundles npm (and conflicts with
+# Debian's npm package); a plain Debian 12 gets both from Debian.
+command -v node >/dev/null || missing+=(nodejs)
+command -v npm >/dev/null || missing+=(npm)
 if ((${#missing[@]})); then
   echo "rigsolve: installing ${missing[*]}"
   SUDO=""
