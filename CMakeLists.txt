@@ -28,25 +28,45 @@ include(GNUInstallDirs)
 include(cmake/RigsolveModule.cmake)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(TinyGLTF REQUIRED)
+find_package(Threads REQUIRED)
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 
 add_subdirectory(rig)
 add_subdirectory(skin)
 add_subdirectory(io)
+add_subdirectory(ik)
 
 # Umbrella target.
 add_library(rigsolve INTERFACE)
 add_library(rigsolve::rigsolve ALIAS rigsolve)
-target_link_libraries(rigsolve INTERFACE rigsolve::rig rigsolve::skin rigsolve::io)
+target_link_libraries(rigsolve INTERFACE rigsolve::rig rigsolve::skin rigsolve::io rigsolve::ik)
 set_target_properties(rigsolve PROPERTIES EXPORT_NAME rigsolve)
 
 if(RIGSOLVE_BUILD_TOOLS)
   add_subdirectory(tools)
 endif()
+# Python bindings (python/): a pybind11 module for RIGSOLVE_PYTHON_EXECUTABLE (/usr/bin/python3 by default).
+# On by default only when rigsolve is the top-level project, pybind11 and the Python development files
+# are found, and the build is not a sanitizer build (the module could not be imported without preloading
+# the sanitizer runtime).
+if(RIGSOLVE_TOP_LEVEL OR RIGSOLVE_BUILD_PYTHON)
+  include(python/cmake/RigsolvePython.cmake)
+endif()
+set(RIGSOLVE_PYTHON_DEFAULT OFF)
+if(RIGSOLVE_TOP_LEVEL AND RIGSOLVE_PYTHON_DEPS_FOUND AND NOT CMAKE_CXX_FLAGS MATCHES "-fsanitize")
+  set(RIGSOLVE_PYTHON_DEFAULT ON)
+endif()
+option(RIGSOLVE_BUILD_PYTHON "Build the Python bindings (pybind11)" ${RIGSOLVE_PYTHON_DEFAULT})
+if(RIGSOLVE_BUILD_PYTHON)
+  add_subdirectory(python)
+endif()
 if(RIGSOLVE_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+endif()
+if(RIGSOLVE_BUILD_BENCH)
+  add_subdirectory(bench)
 endif()
 
 # Install: headers, libraries and a CMake config package for find_package(rigsolve).

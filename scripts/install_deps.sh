@@ -9,6 +9,7 @@ packages=(
   libeigen3-dev libceres-dev libtinygltf-dev nlohmann-json3-dev libcli11-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   python3 python3-numpy
+  pybind11-dev python3-dev python3-pytest python3-matplotlib
 )
 missing=()
 for p in "${packages[@]}"; do

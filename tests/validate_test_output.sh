@@ -8,4 +8,5 @@ if [[ ! -d $validator_dir/node_modules/gltf-validator ]] || ! command -v node >/
   [[ ${CI:-} == true ]] && exit 1
   exit 77
 fi
-exec node "$validator_dir/validate.mjs" "$out_dir"
+# --allow-empty: a subset of the tests (ctest -R) may write no file at all.
+exec node "$validator_dir/validate.mjs" --allow-empty "$out_dir"

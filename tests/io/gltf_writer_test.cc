@@ -40,10 +40,13 @@ std::vector<uint8_t> ReadFileBytes(const std::string& path) {
 }
 
 // Leftover temporaries of the atomic write (".NAME.tmp-...") in a folder.
-int CountTemporaries(const fs::path& dir) {
+// Temporary files left in `dir` whose name contains `stem` (tests run in parallel processes, so each
+// counts only its own files).
+int CountTemporaries(const fs::path& dir, const std::string& stem = "") {
   int n = 0;
   for (const auto& e : fs::directory_iterator(dir)) {
-    if (e.path().filename().string().find(".tmp-") != std::string::npos) ++n;
+    const std::string name = e.path().filename().string();
+    if (name.find(".tmp-") != std::string::npos && name.find(stem) != std::string::npos) ++n;
   }
   return n;
 }
@@ -920,13 +923,16 @@ TEST(GltfWriterValidity, EveryBadInput) {
     EXPECT_NE(status.message().find(path), std::string::npos) << status.message();
     EXPECT_FALSE(fs::exists(path));
   }
-  EXPECT_EQ(CountTemporaries(RIGSOLVE_TEST_OUTPUT), 0);
+  EXPECT_EQ(CountTemporaries(RIGSOLVE_TEST_OUTPUT, "bad_input_"), 0);
 }
 
 TEST(GltfWriterValidity, AtomicWrite) {
+  // Its own folder: other tests write (and rename) files in RIGSOLVE_TEST_OUTPUT at the same time.
+  const fs::path dir = fs::path(RIGSOLVE_TEST_OUTPUT) / "atomic_write";
+  fs::create_directories(dir);
   const GltfDocument doc = SmallSample();
   // A missing folder: an I/O error naming the path, and nothing created.
-  const fs::path missing = fs::path(RIGSOLVE_TEST_OUTPUT) / "no_such_folder";
+  const fs::path missing = dir / "no_such_folder";
   fs::remove_all(missing);
   const std::string in_missing = (missing / "out.glb").string();
   Status status = WriteGlb(in_missing, doc);
@@ -935,20 +941,20 @@ TEST(GltfWriterValidity, AtomicWrite) {
   EXPECT_FALSE(fs::exists(missing));
 
   // A path that is a folder: the rename fails, the temporary is removed.
-  const fs::path folder = fs::path(RIGSOLVE_TEST_OUTPUT) / "a_folder.glb";
+  const fs::path folder = dir / "a_folder.glb";
   fs::create_directories(folder);
   status = WriteGlb(folder.string(), doc);
   EXPECT_EQ(status.code(), StatusCode::kIoError) << status.ToString();
   EXPECT_TRUE(fs::is_directory(folder));
-  EXPECT_EQ(CountTemporaries(RIGSOLVE_TEST_OUTPUT), 0);
+  EXPECT_EQ(CountTemporaries(dir.string()), 0);
   fs::remove_all(folder);
 
   // No file name at all.
   EXPECT_EQ(WriteGlb("", doc).code(), StatusCode::kInvalidArgument);
-  EXPECT_EQ(WriteGlb(std::string(RIGSOLVE_TEST_OUTPUT) + "/", doc).code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(WriteGlb(dir.string() + "/", doc).code(), StatusCode::kInvalidArgument);
 
   // Replacing a file: a failed write keeps the old one whole; a good one replaces it.
-  const std::string path = OutputPath("replaced.glb");
+  const std::string path = (dir / "replaced.glb").string();
   ASSERT_TRUE(WriteGlb(path, doc).ok());
   const std::vector<uint8_t> first = ReadFileBytes(path);
   GltfDocument bad = doc;
@@ -962,7 +968,7 @@ TEST(GltfWriterValidity, AtomicWrite) {
   ASSERT_TRUE(expected.ok());
   EXPECT_EQ(ReadFileBytes(path), *expected);
   EXPECT_NE(ReadFileBytes(path), first);
-  EXPECT_EQ(CountTemporaries(RIGSOLVE_TEST_OUTPUT), 0);
+  EXPECT_EQ(CountTemporaries(dir.string()), 0);
 }
 
 }  // namespace

@@ -13,40 +13,17 @@
 #include "rigsolve/rig/pose.h"
 #include "rigsolve/rig/quaternion.h"
 
+#include "common/test_rigs.h"
+
 namespace rigsolve {
 namespace {
+
+using namespace rigsolve::testing;  // NOLINT: shared fixtures (common/test_rigs.h)
 
 using Eigen::Matrix4d;
 using Eigen::Quaterniond;
 using Eigen::Vector3d;
 
-constexpr double kPi = 3.14159265358979323846;
-
-// "j7": joint names for generated skeletons. (Built by appending: g++ 12 gives a false -Wrestrict
-// warning on `"literal" + std::to_string(i)`.)
-std::string JointName(int i) {
-  std::string name = "j";
-  name += std::to_string(i);
-  return name;
-}
-
-Vector3d RandomVector(std::mt19937& rng, double lo, double hi) {
-  std::uniform_real_distribution<double> u(lo, hi);
-  return Vector3d(u(rng), u(rng), u(rng));
-}
-
-Quaterniond RandomRotation(std::mt19937& rng) {
-  std::normal_distribution<double> n(0, 1);
-  return Quaterniond(n(rng), n(rng), n(rng), n(rng)).normalized();
-}
-
-Transform<double> RandomLocal(std::mt19937& rng, bool non_uniform_scale) {
-  Transform<double> t;
-  t.translation = RandomVector(rng, -1, 1);
-  t.rotation = RandomRotation(rng);
-  t.scale = non_uniform_scale ? RandomVector(rng, 0.6, 1.6) : Vector3d::Ones();
-  return t;
-}
 
 // A random tree (or chain) of n joints with random rest transforms, built into depth-first order.
 Skeleton RandomSkeleton(std::mt19937& rng, int n, bool chain, bool non_uniform_scale) {

@@ -12,8 +12,12 @@
 #include "rigsolve/rig/dual_quaternion.h"
 #include "rigsolve/rig/quaternion.h"
 
+#include "common/test_rigs.h"
+
 namespace rigsolve {
 namespace {
+
+using namespace rigsolve::testing;  // NOLINT: shared fixtures (common/test_rigs.h)
 
 using Eigen::Matrix3d;
 using Eigen::Matrix4d;
@@ -21,18 +25,6 @@ using Eigen::Quaterniond;
 using Eigen::Vector3d;
 using Eigen::Vector4d;
 
-constexpr double kPi = 3.14159265358979323846;
-
-// Deterministic random fixtures.
-Vector3d RandomVector(std::mt19937& rng, double lo = -1, double hi = 1) {
-  std::uniform_real_distribution<double> u(lo, hi);
-  return Vector3d(u(rng), u(rng), u(rng));
-}
-
-Quaterniond RandomRotation(std::mt19937& rng) {
-  std::normal_distribution<double> n(0, 1);
-  return Quaterniond(n(rng), n(rng), n(rng), n(rng)).normalized();
-}
 
 Transform<double> RandomTrs(std::mt19937& rng, bool uniform_scale) {
   Transform<double> t;

@@ -15,8 +15,12 @@
 #include "rigsolve/rig/pose.h"
 #include "rigsolve/rig/quaternion.h"
 
+#include "common/test_rigs.h"
+
 namespace rigsolve {
 namespace {
+
+using namespace rigsolve::testing;  // NOLINT: shared fixtures (common/test_rigs.h)
 
 using Eigen::Matrix3d;
 using Eigen::Quaterniond;
@@ -24,31 +28,6 @@ using Eigen::Vector3d;
 
 // ---------------------------------------------------------------------------------------------------
 // Fixtures, all generated here.
-
-// "j7": joint names for generated skeletons. (Built by appending: g++ 12 gives a false -Wrestrict
-// warning on `"literal" + std::to_string(i)`.)
-std::string JointName(int i) {
-  std::string name = "j";
-  name += std::to_string(i);
-  return name;
-}
-
-Vector3d RandomVector(std::mt19937& rng, double lo, double hi) {
-  std::uniform_real_distribution<double> u(lo, hi);
-  return Vector3d(u(rng), u(rng), u(rng));
-}
-
-Quaterniond RandomRotation(std::mt19937& rng) {
-  std::normal_distribution<double> n(0, 1);
-  return Quaterniond(n(rng), n(rng), n(rng), n(rng)).normalized();
-}
-
-Transform<double> RandomRigid(std::mt19937& rng) {
-  Transform<double> t;
-  t.rotation = RandomRotation(rng);
-  t.translation = RandomVector(rng, -1, 1);
-  return t;
-}
 
 // A 3-joint chain up +y (joints at y = 0, 1, 2 at rest, with small rest twists), bound at rest: its
 // inverse bind matrices are the inverse rest model transforms.
@@ -94,13 +73,6 @@ SkinWeights ChainWeights(const Points3d& rest) {
     w.weight(v, 0) = 1.0f - w.weight(v, 1);
   }
   return w;
-}
-
-std::vector<Affine3<double>> SkinningFor(const Skeleton& s, const Pose& pose) {
-  std::vector<Affine3<double>> model(s.num_joints()), skinning(s.num_joints());
-  LocalToModel<double>(s, pose.local, model);
-  SkinningMatrices<double>(s, model, skinning);
-  return skinning;
 }
 
 Points3d SkinOrDie(std::span<const Affine3<double>> skinning, const Points3d& rest, const SkinWeights& w) {

@@ -1,4 +1,4 @@
-// rigsolve pose FILE [--animation N|NAME] [--time T | --times A:B:STEP] [--method lbs] -o OUT.obj|OUT.glb
+// rigsolve pose FILE [--animation N|NAME] [--time T | --times A:B:STEP] [--method lbs|dqs|cor|blend] -o OUT.obj|OUT.glb
 #include <iostream>
 
 #include "cli_util.h"
@@ -34,11 +34,14 @@ int RunPose(const PoseOptions& options) {
   }
   if (times.empty()) times = {0.0};
 
-  Result<PosableDocument> posable = PreparePosing(*doc);
+  Result<SkinningMethod> method = ParseSkinningMethod(options.method);
+  if (!method.ok()) return Fail(method.status().message());
+  Result<PosableDocument> posable = PreparePosing(*doc, *method);
   if (!posable.ok()) return Fail(options.file + ": " + posable.status().message());
   for (size_t i = 0; i < times.size(); ++i) {
     Result<PosedPrimitives> posed = PoseAt(*posable, animation, times[i]);
     if (!posed.ok()) return Fail(options.file + ": " + posed.status().message());
+    if (options.volume) PrintVolumeChanges(*doc, *posed, times[i]);
     const std::string path = range ? FramePath(options.output, static_cast<int>(i)) : options.output;
     Status s = WriteFileAtomically(path, {options.file}, [&](const std::string& temp) {
       if (ext == ".obj") return WriteObj(temp, posed->positions, posed->indices);

@@ -1,9 +1,14 @@
 #include "posing.h"
 
+#include <array>
+#include <iostream>
+#include <map>
+
 #include "cli_util.h"
+#include "rigsolve/skin/volume.h"
 #include "rigsolve/rig/fk.h"
 #include "rigsolve/rig/pose.h"
-#include "rigsolve/skin/lbs.h"
+#include "rigsolve/skin/cor.h"
 
 namespace rigsolve::cli {
 
@@ -22,15 +27,26 @@ Result<int> FindAnimation(const GltfDocument& doc, const std::string& text) {
   return NotFound("no animation '" + text + "' (the file has " + std::to_string(n) + ")");
 }
 
-Result<PosableDocument> PreparePosing(const GltfDocument& doc) {
+Result<PosableDocument> PreparePosing(const GltfDocument& doc, SkinningMethod method) {
   PosableDocument p;
   p.doc = &doc;
+  p.method = method;
   int unnormalized = 0, zero = 0;
   for (const Mesh& mesh : doc.meshes) {
     for (const MeshPrimitive& prim : mesh.primitives) {
       SkinWeights w = prim.weights;
       unnormalized += w.SumStats(1e-3).num_unnormalized;
       zero += w.Normalize();
+      if (method == SkinningMethod::kCor) {
+        std::vector<uint32_t> implicit;  // non-indexed triangles: consecutive vertex triples
+        if (prim.indices.empty()) {
+          for (uint32_t v = 0; v + 2 < static_cast<uint32_t>(prim.positions.rows()); v += 3) implicit.insert(implicit.end(), {v, v + 1, v + 2});
+        }
+        Result<Points3d> centers =
+            ComputeRotationCenters(prim.positions, prim.indices.empty() ? implicit : prim.indices, w);
+        if (!centers.ok()) return centers.status().WithContext("mesh '" + mesh.name + "' centres of rotation");
+        p.centers.push_back(std::move(centers).value());
+      }
       p.weights.push_back(std::move(w));
     }
   }
@@ -58,26 +74,53 @@ Result<PosedPrimitives> PoseAt(const PosableDocument& posable, int animation, do
   size_t index = 0;
   for (const Mesh& mesh : doc.meshes) {
     for (const MeshPrimitive& prim : mesh.primitives) {
-      const SkinWeights& w = posable.weights[index++];
-      Points3d positions;
+      const size_t i = index++;
+      Points3d positions, normals;
       if (mesh.skin < 0) {
         positions = prim.positions;
+        normals = prim.normals;
       } else {
-        RIGSOLVE_RETURN_IF_ERROR(SkinLbs(skinning[mesh.skin], prim.positions, w, &positions));
+        SkinMeshInput in;
+        in.method = posable.method;
+        in.skinning = skinning[mesh.skin];
+        in.rest = &prim.positions;
+        in.rest_normals = &prim.normals;
+        in.weights = &posable.weights[i];
+        if (posable.method == SkinningMethod::kCor) in.centers = &posable.centers[i];
+        RIGSOLVE_RETURN_IF_ERROR(SkinMesh(in, &positions, &normals));
       }
-      Points3d normals(prim.normals.rows(), 3);
-      for (Eigen::Index v = 0; v < prim.normals.rows() && mesh.skin >= 0; ++v) {
-        const size_t o = static_cast<size_t>(v) * w.influences;
-        normals.row(v) = LbsNormal<double, float>(skinning[mesh.skin], &w.joints[o], &w.weights[o], w.influences,
-                                                  prim.normals.row(v).transpose()).transpose();
-      }
-      if (mesh.skin < 0) normals = prim.normals;
       out.positions.push_back(std::move(positions));
       out.normals.push_back(std::move(normals));
       out.indices.push_back(prim.indices);
     }
   }
   return out;
+}
+
+void PrintVolumeChanges(const GltfDocument& doc, const PosedPrimitives& posed, double t) {
+  size_t index = 0;
+  for (const Mesh& mesh : doc.meshes) {
+    for (size_t p = 0; p < mesh.primitives.size(); ++p, ++index) {
+      const MeshPrimitive& prim = mesh.primitives[p];
+      // Weld seams: the first vertex at each exact rest position stands for all of them.
+      std::map<std::array<double, 3>, uint32_t> first;
+      std::vector<uint32_t> representative(prim.positions.rows());
+      for (Eigen::Index v = 0; v < prim.positions.rows(); ++v) {
+        const std::array<double, 3> key = {prim.positions(v, 0), prim.positions(v, 1), prim.positions(v, 2)};
+        representative[v] = first.emplace(key, static_cast<uint32_t>(v)).first->second;
+      }
+      std::vector<uint32_t> triangles;
+      const size_t corners = prim.indices.empty() ? static_cast<size_t>(prim.positions.rows()) / 3 * 3 : prim.indices.size();
+      for (size_t c = 0; c < corners; ++c) triangles.push_back(representative[prim.indices.empty() ? c : prim.indices[c]]);
+      Result<VolumeChange> change = VolumeRatio(prim.positions, posed.positions[index], triangles);
+      std::cout << "volume t=" << t << " mesh '" << mesh.name << "' primitive " << p << ": ";
+      if (change.ok()) {
+        std::cout << "rest " << change->rest_volume << ", posed " << change->posed_volume << ", ratio " << change->ratio << "\n";
+      } else {
+        std::cout << "not closed: " << change.status().message() << "\n";
+      }
+    }
+  }
 }
 
 GltfDocument PosedDocument(const GltfDocument& source, const PosedPrimitives& posed) {

@@ -4,6 +4,7 @@
 #include <vector>
 
 #include "rigsolve/io/gltf.h"
+#include "rigsolve/skin/skin_mesh.h"
 
 namespace rigsolve::cli {
 
@@ -13,11 +14,14 @@ Result<int> FindAnimation(const GltfDocument& doc, const std::string& text);
 
 // The document's skinned primitives, in order, ready to pose: weights copied and renormalised (with one
 // warning for the whole document when some rows did not sum to one).
+// For kCor, the centres of rotation are computed here, once per primitive.
 struct PosableDocument {
   const GltfDocument* doc = nullptr;
+  SkinningMethod method = SkinningMethod::kLbs;
   std::vector<SkinWeights> weights;  // one per primitive, document order
+  std::vector<Points3d> centers;     // kCor: one per primitive
 };
-Result<PosableDocument> PreparePosing(const GltfDocument& doc);
+Result<PosableDocument> PreparePosing(const GltfDocument& doc, SkinningMethod method = SkinningMethod::kLbs);
 
 // World-space positions and normals of every skinned primitive at time t of animation `animation`
 // (-1: the rest pose), document order.
@@ -27,6 +31,10 @@ struct PosedPrimitives {
   std::vector<std::vector<uint32_t>> indices;
 };
 Result<PosedPrimitives> PoseAt(const PosableDocument& posable, int animation, double t);
+
+// Volume change of every skinned primitive that is a closed surface once vertices at identical rest
+// positions (glTF's seams) are welded; one line per primitive to stdout ("not closed: why" otherwise).
+void PrintVolumeChanges(const GltfDocument& doc, const PosedPrimitives& posed, double t);
 
 // The posed primitives as a static document (no skins): one mesh per source mesh, world space.
 GltfDocument PosedDocument(const GltfDocument& source, const PosedPrimitives& posed);

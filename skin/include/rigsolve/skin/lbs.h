@@ -18,29 +18,9 @@
 
 #include "rigsolve/rig/types.h"
 #include "rigsolve/skin/skin_weights.h"
+#include "rigsolve/skin/vertex_transform.h"
 
 namespace rigsolve {
-namespace internal {
-
-// Whether influence slot (joint, w) can be left out of a blend. A zero float or double weight adds
-// nothing. A Jet weight whose value is zero still carries a derivative (a weight fitter needs it to move
-// the weight off zero), so it is left out only in an unused slot, one whose joint index lies past the
-// skinning matrices (Validate() allows any index where the weight is zero).
-template <typename W>
-bool SkipInfluence(const W& w, uint16_t joint, size_t num_joints) {
-  if (joint >= num_joints) {
-    assert(w == W(0) && "joint index past the skinning matrices");
-    return true;
-  }
-  if constexpr (std::is_arithmetic_v<W>) {
-    return w == W(0);
-  } else {
-    return false;
-  }
-}
-
-}  // namespace internal
-
 // One vertex: `joints` and `weights` point at its k influences. W may differ from T (float weights with
 // Jet poses) or equal it (Jet weights, when fitting weights).
 template <typename T, typename W>
@@ -66,21 +46,14 @@ Matrix3<T> LbsBlendedLinear(std::span<const Affine3<T>> skinning, const uint16_t
   return m;
 }
 
-// A normal through the blended matrix's cofactor (the inverse transpose up to a positive factor for
-// orientation-preserving blends), renormalised; returns the input when the blend is degenerate.
+// A normal through the blended matrix's cofactor (the inverse transpose up to a positive factor),
+// renormalised; returns the input when the blend is degenerate. Same as ApplyNormal(LbsVertexTransform).
 template <typename T, typename W>
 Vector3<T> LbsNormal(std::span<const Affine3<T>> skinning, const uint16_t* joints, const W* weights, int k,
                      const Vector3<T>& rest_normal) {
-  using std::sqrt;
-  const Matrix3<T> m = LbsBlendedLinear<T, W>(skinning, joints, weights, k);
-  Matrix3<T> cof;
-  cof.col(0) = m.col(1).cross(m.col(2));
-  cof.col(1) = m.col(2).cross(m.col(0));
-  cof.col(2) = m.col(0).cross(m.col(1));
-  Vector3<T> n = cof * rest_normal;
-  const T n2 = n.squaredNorm();
-  if (!(n2 > T(1e-30))) return rest_normal;
-  return n / sqrt(n2);
+  Affine3<T> m = Affine3<T>::Identity();
+  m.linear() = LbsBlendedLinear<T, W>(skinning, joints, weights, k);
+  return ApplyNormal<T>(m, rest_normal);
 }
 
 // The whole mesh, double precision: `rest` and `out` are V x 3 (model space), weights V x k.

@@ -1,0 +1,316 @@
+// Inverse kinematics convergence and speed (issue 4), TRAC-IK's protocol: per chain, N random joint
+// configurations drawn uniformly within the limits (fixed seeds), forward kinematics gives the targets,
+// every solver starts from mid-range, success = position error < 1e-5 m and orientation error < 1e-4 rad
+// and every joint within its limits, under a 5 ms wall-clock budget per problem (random restarts
+// allowed). Reported per chain and target kind: success rate, median / p95 / max solve time, mean
+// iterations; CCD and FABRIK (ik/ccd.h, ik/fabrik.h) on the same problems as baselines, with the ratio
+// of their median time to the Ceres-based solver's. Plus the humanoid warm-started along a smooth path
+// (the per-frame use) and Google Benchmark's own timing of single solves.
+//
+//   ik_bench [--benchmark_filter=...]     # RIGSOLVE_IK_BENCH_PROBLEMS=N (default 1000) problems per row
+//
+// Prints Google Benchmark's table (counters per row), then the Markdown table of docs/benchmarks.md.
+// KDL (liborocos-kdl-dev) is not used: it is not installed here (the issue's KDL ratios are skipped).
+#include <benchmark/benchmark.h>
+
+#include <algorithm>
+#include <cstdio>
+#include <cstdlib>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "ik/ik_chains.h"
+#include "rigsolve/ik/ccd.h"
+#include "rigsolve/ik/fabrik.h"
+
+namespace rigsolve {
+namespace {
+
+using testing::ProtocolTargets;
+
+constexpr double kBudgetUs = 5000;
+
+int NumProblems() {
+  const char* n = std::getenv("RIGSOLVE_IK_BENCH_PROBLEMS");
+  return n ? std::max(1, std::atoi(n)) : 1000;
+}
+
+// One chain with its problems (targets and the goal configurations), generated once.
+struct Suite {
+  std::string name;
+  const IkRig* rig = nullptr;
+  std::vector<std::vector<IkTarget>> pose, position;
+};
+
+struct Row {
+  std::string chain, targets, solver;
+  int problems = 0, successes = 0;
+  double median = 0, p95 = 0, max = 0, mean_iterations = 0;
+};
+std::vector<Row> g_rows;
+std::string g_warm;  // the warm-started humanoid's line
+
+std::unique_ptr<testing::IkChain> g_arm, g_panda, g_tail;
+std::unique_ptr<testing::Humanoid> g_humanoid;
+std::vector<Suite> g_suites;
+
+template <typename MakeTargets>
+void Generate(Suite* s, MakeTargets make, uint32_t seed) {
+  std::mt19937 rng(seed);
+  for (int i = 0; i < NumProblems(); ++i) {
+    const Pose goal = testing::PoseOf(*s->rig, testing::RandomParamsWithinLimits(*s->rig, rng));
+    s->pose.push_back(make(goal, ProtocolTargets::kPose));
+    s->position.push_back(make(goal, ProtocolTargets::kPosition));
+  }
+}
+
+void BuildSuites() {
+  g_arm = testing::MakeHumanArm();
+  g_panda = testing::MakePandaArm();
+  g_tail = testing::MakeTail();
+  uint32_t seed = 1;
+  for (const testing::IkChain* c : {g_arm.get(), g_panda.get(), g_tail.get()}) {
+    Suite s{c->name, c->rig.get(), {}, {}};
+    Generate(&s, [&](const Pose& g, ProtocolTargets k) { return testing::TipTargets(*c, g, k); }, seed++);
+    g_suites.push_back(std::move(s));
+  }
+  std::string why;
+  g_humanoid = testing::LoadHumanoid(RIGSOLVE_GLTF_SAMPLES, RIGSOLVE_IK_DATA, &why);
+  if (g_humanoid) {
+    Suite s{"CesiumMan humanoid (+ head aim)", g_humanoid->rig.get(), {}, {}};
+    Generate(&s, [&](const Pose& g, ProtocolTargets k) { return testing::HumanoidTargets(*g_humanoid, g, k == ProtocolTargets::kPosition); },
+             seed++);
+    g_suites.push_back(std::move(s));
+  } else {
+    std::fprintf(stderr, "ik_bench: humanoid skipped: %s\n", why.c_str());
+  }
+}
+
+Pose MidRangePose(const IkRig& rig) {
+  Pose pose = RestPose(rig.skeleton());
+  const std::vector<double> x = rig.MidRangeParams();
+  rig.ParamsToPose<double>(x.data(), &pose);
+  return pose;
+}
+
+double Percentile(std::vector<double> t, double p) {
+  std::sort(t.begin(), t.end());
+  return t.empty() ? 0 : t[std::min(t.size() - 1, static_cast<size_t>(p * (t.size() - 1) + 0.5))];
+}
+
+// Solves every problem of a suite with `solve(targets, pose, report)` from mid-range.
+template <typename Solve>
+Row RunRows(benchmark::State& state, const Suite& s, bool pose_targets, const std::string& solver, Solve solve) {
+  const auto& problems = pose_targets ? s.pose : s.position;
+  const Pose start = MidRangePose(*s.rig);
+  Row row{s.name, pose_targets ? "pose" : "position", solver};
+  std::vector<double> times;
+  double iterations = 0;
+  for (auto _ : state) {
+    times.clear();
+    row.successes = 0;
+    iterations = 0;
+    IkReport report;
+    for (const std::vector<IkTarget>& t : problems) {
+      Pose pose = start;
+      solve(t, &pose, &report);
+      times.push_back(report.time_us);
+      iterations += report.iterations;
+      row.successes += report.status != IkStatus::kInvalidInput && testing::ProtocolSuccess(*s.rig, pose, t);
+    }
+  }
+  row.problems = static_cast<int>(problems.size());
+  row.median = Percentile(times, 0.5);
+  row.p95 = Percentile(times, 0.95);
+  row.max = Percentile(times, 1.0);
+  row.mean_iterations = iterations / std::max(1, row.problems);
+  state.counters["success_%"] = 100.0 * row.successes / std::max(1, row.problems);
+  state.counters["median_us"] = row.median;
+  state.counters["p95_us"] = row.p95;
+  state.counters["max_us"] = row.max;
+  state.counters["mean_iters"] = row.mean_iterations;
+  g_rows.push_back(row);
+  return row;
+}
+
+void BenchCeres(benchmark::State& state, const Suite* s, bool pose_targets) {
+  IkSolverOptions o;
+  o.start = IkStart::kMidRange;
+  o.max_time_us = kBudgetUs;
+  o.max_iterations = 1000000;  // the clock binds
+  o.max_restarts = 1000000;
+  const auto& layout = pose_targets ? s->pose[0] : s->position[0];
+  Result<IkSolver> solver = IkSolver::Create(*s->rig, layout, o);
+  if (!solver.ok()) {
+    state.SkipWithError(solver.status().message().c_str());
+    return;
+  }
+  RunRows(state, *s, pose_targets, "ceres (rigsolve LM)",
+          [&](const std::vector<IkTarget>& t, Pose* pose, IkReport* r) { solver->Solve(t, pose, r); });
+}
+
+// The same with a deterministic iteration budget instead of the clock (independent of machine load).
+void BenchCeresIterations(benchmark::State& state, const Suite* s, bool pose_targets, int iterations) {
+  IkSolverOptions o;
+  o.start = IkStart::kMidRange;
+  o.max_iterations = iterations;
+  o.max_restarts = 1000000;
+  const auto& layout = pose_targets ? s->pose[0] : s->position[0];
+  Result<IkSolver> solver = IkSolver::Create(*s->rig, layout, o);
+  RunRows(state, *s, pose_targets, "ceres (rigsolve LM), " + std::to_string(iterations) + " iterations",
+          [&](const std::vector<IkTarget>& t, Pose* pose, IkReport* r) { solver->Solve(t, pose, r); });
+}
+
+void BenchCcd(benchmark::State& state, const Suite* s, bool pose_targets) {
+  CcdOptions o;
+  o.max_time_us = kBudgetUs;
+  o.max_iterations = 1000000;
+  CcdSolver solver(*s->rig, o);
+  RunRows(state, *s, pose_targets, "ccd", [&](const std::vector<IkTarget>& t, Pose* pose, IkReport* r) { solver.Solve(t, pose, r); });
+}
+
+void BenchFabrik(benchmark::State& state, const Suite* s, bool pose_targets) {
+  FabrikOptions o;
+  o.max_time_us = kBudgetUs;
+  o.max_iterations = 1000000;
+  FabrikSolver solver(*s->rig, o);
+  RunRows(state, *s, pose_targets, "fabrik", [&](const std::vector<IkTarget>& t, Pose* pose, IkReport* r) { solver.Solve(t, pose, r); });
+}
+
+// The per-frame use: the humanoid's targets move along a smooth path (joint-space interpolation
+// between random configurations, <= 1 cm per frame for every effector), solved warm-started from the
+// previous frame's answer.
+void BenchHumanoidWarm(benchmark::State& state) {
+  const IkRig& rig = *g_humanoid->rig;
+  std::mt19937 rng(77);
+  std::vector<std::vector<IkTarget>> frames;
+  std::vector<double> a = testing::RandomParamsWithinLimits(rig, rng), b = testing::RandomParamsWithinLimits(rig, rng);
+  const Pose first = testing::PoseOf(rig, a);
+  std::vector<IkTarget> last = testing::HumanoidTargets(*g_humanoid, first);
+  while (static_cast<int>(frames.size()) < NumProblems()) {
+    for (int step = 1; step <= 4000 && static_cast<int>(frames.size()) < NumProblems(); ++step) {
+      const double u = static_cast<double>(step) / 4000;
+      std::vector<double> x(a.size());
+      for (size_t i = 0; i < x.size(); ++i) x[i] = a[i] + u * (b[i] - a[i]);
+      std::vector<IkTarget> t = testing::HumanoidTargets(*g_humanoid, testing::PoseOf(rig, x));
+      double move = 0;
+      for (size_t k = 0; k < t.size(); ++k) move = std::max(move, (t[k].position - last[k].position).norm());
+      if (move < 0.005) continue;
+      frames.push_back(t);
+      last = t;
+    }
+    a = b;
+    b = testing::RandomParamsWithinLimits(rig, rng);
+  }
+  IkSolverOptions o;  // start kPose: the previous frame
+  o.max_time_us = kBudgetUs;
+  o.max_iterations = 1000000;
+  o.previous_weight = std::getenv("RIGSOLVE_IK_BENCH_PREVIOUS_WEIGHT") ? std::atof(std::getenv("RIGSOLVE_IK_BENCH_PREVIOUS_WEIGHT")) : 0.0;
+  Result<IkSolver> solver = IkSolver::Create(rig, frames[0], o);
+  std::vector<double> times;
+  int converged = 0;
+  double iterations = 0;
+  for (auto _ : state) {
+    times.clear();
+    converged = 0;
+    iterations = 0;
+    Pose pose = first;
+    IkReport report;
+    for (const auto& t : frames) {
+      solver->Solve(t, &pose, &report);
+      times.push_back(report.time_us);
+      iterations += report.iterations;
+      converged += report.status == IkStatus::kConverged;
+    }
+  }
+  state.counters["converged_%"] = 100.0 * converged / frames.size();
+  state.counters["median_us"] = Percentile(times, 0.5);
+  state.counters["p95_us"] = Percentile(times, 0.95);
+  state.counters["max_us"] = Percentile(times, 1.0);
+  state.counters["mean_iters"] = iterations / frames.size();
+  char line[512];
+  std::snprintf(line, sizeof line,
+                "| CesiumMan humanoid, warm-started along a smooth path | pose + aim | ceres (rigsolve LM) | %d / %zu converged | %.1f | "
+                "%.1f | %.1f | %.1f |",
+                converged, frames.size(), Percentile(times, 0.5), Percentile(times, 0.95), Percentile(times, 1.0),
+                iterations / frames.size());
+  g_warm = line;
+}
+
+// Google Benchmark's own timing of one cold solve (mid-range start), cycling through the problems.
+void BenchSingleSolve(benchmark::State& state, const Suite* s, bool pose_targets) {
+  const auto& problems = pose_targets ? s->pose : s->position;
+  IkSolverOptions o;
+  o.start = IkStart::kMidRange;
+  o.max_time_us = kBudgetUs;
+  o.max_iterations = 1000000;
+  o.max_restarts = 1000000;
+  Result<IkSolver> solver = IkSolver::Create(*s->rig, problems[0], o);
+  const Pose start = MidRangePose(*s->rig);
+  Pose pose = start;
+  IkReport report;
+  size_t i = 0;
+  for (auto _ : state) {
+    pose = start;
+    solver->Solve(problems[i], &pose, &report);
+    benchmark::DoNotOptimize(pose.local.data());
+    i = (i + 1) % problems.size();
+  }
+}
+
+void PrintMarkdown() {
+  std::map<std::string, double> ceres_median;
+  for (const Row& r : g_rows) {
+    if (r.solver == "ceres (rigsolve LM)") ceres_median[r.chain + r.targets] = r.median;
+  }
+  std::printf("\n| chain | targets | solver | success (5 ms unless stated) | median µs | p95 µs | max µs | mean iterations | median / ceres |\n");
+  std::printf("|---|---|---|---|---|---|---|---|---|\n");
+  for (const Row& r : g_rows) {
+    const double base = ceres_median[r.chain + r.targets];
+    std::printf("| %s | %s | %s | %.1f %% (%d / %d) | %.1f | %.1f | %.1f | %.1f | %s |\n", r.chain.c_str(), r.targets.c_str(),
+                r.solver.c_str(), 100.0 * r.successes / std::max(1, r.problems), r.successes, r.problems, r.median, r.p95, r.max,
+                r.mean_iterations, r.solver == "ceres (rigsolve LM)" ? "1" : (base > 0 ? std::to_string(r.median / base).substr(0, 5).c_str() : "-"));
+  }
+  if (!g_warm.empty()) std::printf("%s\n", g_warm.c_str());
+  std::printf("\nKDL (ChainIkSolverPos_LMA, ChainIkSolverPos_NR_JL): not installed here (liborocos-kdl-dev), not compared.\n");
+}
+
+void Register() {
+  for (const Suite& s : g_suites) {
+    const bool has_aim = s.rig == (g_humanoid ? g_humanoid->rig.get() : nullptr);  // CCD and FABRIK take no aim target
+    for (bool pose : {true, false}) {
+      const std::string tag = s.name + (pose ? "/pose" : "/position");
+      benchmark::RegisterBenchmark(("protocol/ceres/" + tag).c_str(), BenchCeres, &s, pose)->Iterations(1)->Unit(benchmark::kMillisecond);
+      benchmark::RegisterBenchmark(("protocol/ceres-400-iterations/" + tag).c_str(), BenchCeresIterations, &s, pose, 400)
+          ->Iterations(1)
+          ->Unit(benchmark::kMillisecond);
+      if (has_aim) continue;
+      benchmark::RegisterBenchmark(("protocol/ccd/" + tag).c_str(), BenchCcd, &s, pose)->Iterations(1)->Unit(benchmark::kMillisecond);
+      if (!pose) {  // FABRIK solves position targets only
+        benchmark::RegisterBenchmark(("protocol/fabrik/" + tag).c_str(), BenchFabrik, &s, pose)->Iterations(1)->Unit(benchmark::kMillisecond);
+      }
+    }
+  }
+  if (g_humanoid) benchmark::RegisterBenchmark("warm/humanoid", BenchHumanoidWarm)->Iterations(1)->Unit(benchmark::kMillisecond);
+  for (const Suite& s : g_suites) {
+    for (bool pose : {true, false}) {
+      benchmark::RegisterBenchmark(("solve/" + s.name + (pose ? "/pose" : "/position")).c_str(), BenchSingleSolve, &s, pose)
+          ->Unit(benchmark::kMicrosecond);
+    }
+  }
+}
+
+}  // namespace
+}  // namespace rigsolve
+
+int main(int argc, char** argv) {
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  rigsolve::BuildSuites();
+  rigsolve::Register();
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  rigsolve::PrintMarkdown();
+  return 0;
+}

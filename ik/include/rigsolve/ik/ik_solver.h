@@ -1,0 +1,194 @@
+// IkSolver: every target at once over the rig's free joints, by bounded Levenberg-Marquardt. Built once
+// per rig and target layout, reused every frame.
+//
+//   std::vector<IkTarget> targets = {IkTarget::Pose(rig.FindEffector("hand_l"), p, q),
+//                                    IkTarget::Position(rig.FindEffector("foot_l"), f)};
+//   IkSolverOptions options;
+//   options.max_time_us = 200;                           // hard budgets: time and iterations
+//   options.previous_weight = 1e-4;                      // stay near the last frame in the null space
+//   Result<IkSolver> solver = IkSolver::Create(rig, targets, options);   // allocates, once
+//   Pose pose = RestPose(rig.skeleton());
+//   IkReport report;
+//   for (each frame) {
+//     targets[0].position = hand_target(frame);          // values change, layout does not
+//     solver->Solve(targets, &pose, &report);            // warm-started from `pose`, no allocation
+//     if (report.status == IkStatus::kInvalidInput) ...  // pose untouched, report.message says why
+//   }
+//
+// The problem. Parameters x are the rig's (ik_rig.h): per free joint its model's parameters, plus the
+// root translation; box bounds carry every joint limit, so the answer is always within limits. Each
+// target contributes residuals, in model space, scaled by sqrt(weight):
+//   position      p - p*                                   3 rows, metres
+//   orientation   2 vec(q*⁻¹ q), sign taken with w >= 0    3 rows, |r| = 2 sin(angle / 2)
+//   pose          both                                     6 rows
+//   aim           dir - unit(p* - p), dir = q axis         3 rows, |r| = 2 sin(angle / 2)
+//                 with `up`: unit(up ⊥ dir) - unit((pole - p) ⊥ dir)    3 more rows
+//   pole          unit(limb plane normal) - unit(pole plane normal)      3 rows
+// and the cost is ½ Σ |r|² + ½ Σᵢ wᵢ (xᵢ - cᵢ)², the regularisation pulling each parameter towards
+// the rest parameters (weight rest_weight + the joint's stiffness) and towards the parameters of the pose
+// passed in, the previous solution (weight previous_weight); cᵢ is their weighted mean. Parameter units:
+// radians for hinge, Euler, ball (rotation vector) and twist; swing parameters are cone-normalised
+// (1 ≈ 76 % of the half-angle); translation in metres.
+//
+// Solver. The default backend is a projected Levenberg-Marquardt in the manner of ceres::TinySolver
+// (Nielsen's damping update, Marquardt's diagonal diag(JᵀJ) floored at 1e-2 of its largest entry,
+// Ceres' tolerance names), with an active set for the bounds (parameters at a bound whose gradient, or whose step, points
+// out of the box stay fixed for the step) and each step projected onto the box. The linear system is solved in the smaller of its two forms: (JᵀJ + Λ) dx =
+// -g when residuals outnumber parameters, else (I + J Λ⁻¹ Jᵀ) z = r - J s (Woodbury), which is what
+// keeps a 24-joint tail with one position target at a 3 x 3 Cholesky per iteration. Jacobians are
+// analytic for the kinematic chain (joint angular velocities crossed with lever arms) with each joint
+// model's local derivative by ceres::Jet autodiff, and aim / pole residuals by Jet autodiff; tests check
+// them against central finite differences. Exact for uniform joint scale (any value); with non-uniform
+// scale the rotation derivatives are approximate, which slows convergence but never the error measure.
+// IkBackend::kCeres solves the same problem with a reused ceres::Problem (the same analytic cost
+// function, box bounds through SetParameterLowerBound / UpperBound, DENSE_QR): useful as a reference;
+// ceres::Solve allocates on every call (it builds its reduced program, evaluator and linear solver each
+// time), so runtime code should keep the default.
+//
+// Starts and restarts. The first attempt starts from `start` (the pose passed in, the rest pose, or the
+// middle of every range); from rest or mid-range, when the translating root is a ball joint, the root
+// is first moved by the rigid motion that best carries the position-bearing effectors onto their
+// targets (weighted Kabsch; align_root), a cheap global guess for full bodies that face the wrong way.
+// An attempt ends when every target is within tolerance (converged); when it stalls (the projected
+// gradient, the step or the relative cost change below tolerance, or less than stall_relative_decrease
+// progress over stall_iterations iterations); or after max_iterations_per_attempt iterations while
+// restarts remain. Then, up to max_restarts times, a new attempt starts from parameters drawn uniformly
+// within the limits (ball joints: a uniform random rotation; swing: uniform in 90 % of the cone; the
+// root translation keeps the start's), every other one also root-aligned, by a generator seeded with
+// `seed` on every Solve, so a solve is deterministic for a seed (and iteration budgets; a time budget
+// makes the outcome depend on the machine). The best attempt (lowest target cost) is returned. With
+// regularisation on, an attempt that stalls outside tolerance continues without regularisation from
+// where it stopped (polish = true), so that the weights choose among the solutions without biasing the
+// one found; note that reaching the regularised minimum along a curved null space can take many
+// iterations, so per-frame budgets and small weights go together.
+//
+// Report (ik_target.h): per-target errors by EvaluateTargets (the one measure every solver reports);
+// status converged (every weighted target within tolerance: max errors <= position_tolerance,
+// orientation_tolerance, and the aim's up error), unreachable_best_effort (some attempt ended at a local
+// minimum outside tolerance: out of reach or blocked by limits; the pose is the best found),
+// budget_exhausted (the iteration or time budget ran out before any attempt ended), invalid_input (see
+// Solve); message is empty when converged. iterations counts every linear solve over all attempts,
+// restarts the attempts after the first, time_us the wall time of the whole call.
+//
+// Allocation and threads: Create allocates everything; Solve allocates nothing once `report`'s vectors
+// and message have grown to size (reuse one IkReport; the default backend only). A solver is not
+// thread-safe; use one per thread (they may share the rig, which is read-only).
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <string>
+
+#include "rigsolve/ik/ik_rig.h"
+#include "rigsolve/ik/ik_target.h"
+#include "rigsolve/rig/pose.h"
+#include "rigsolve/rig/status.h"
+
+namespace rigsolve {
+
+enum class IkStart {
+  kPose,      // the pose passed to Solve (warm start: the previous frame's solution)
+  kRest,      // IkRig::RestParams()
+  kMidRange,  // IkRig::MidRangeParams(): hinge, Euler and twist at mid-range, swing zero, balls at rest
+};
+const char* IkStartName(IkStart start);  // "pose", "rest", "mid-range"
+
+enum class IkBackend {
+  kProjectedLm,  // built in, no allocation per solve
+  kCeres,        // ceres::Problem reused across calls, DENSE_QR; allocates inside ceres::Solve
+};
+
+struct IkSolverOptions {
+  IkBackend backend = IkBackend::kProjectedLm;
+  IkStart start = IkStart::kPose;
+
+  // Hard budgets per Solve call, over every attempt. An iteration is one linear solve (accepted or
+  // not); the clock is read after each, so the overrun is at most one iteration.
+  int max_iterations = 100;       // >= 1
+  double max_time_us = 0;         // wall time; 0: no time budget
+
+  // Seeded random restarts (see above). max_iterations_per_attempt only ends an attempt while restarts
+  // remain; the last attempt runs until the budget or convergence.
+  int max_restarts = 0;                  // >= 0
+  int max_iterations_per_attempt = 40;   // >= 1
+  uint64_t seed = 0;
+  // Rest / mid-range starts and every other restart first move a translating ball-joint root by the
+  // rigid motion that best carries the position-bearing effectors onto their targets (see above).
+  bool align_root = true;
+
+  // Convergence: every weighted target's position error (metres) and orientation error (radians)
+  // within these, by EvaluateTargets' measure.
+  double position_tolerance = 1e-6;      // > 0
+  double orientation_tolerance = 1e-5;   // > 0
+
+  // Regularisation weights (>= 0): towards the rest parameters (plus each joint's stiffness) and towards
+  // the parameters of the pose passed in. In units of the residuals' squares per parameter unit squared.
+  double rest_weight = 0;
+  double previous_weight = 0;
+  bool polish = true;
+
+  // Levenberg-Marquardt, as in ceres::Solver::Options.
+  // > 0; an attempt's first damping is the inverse. Ceres' default is 1e4 (nearly a Gauss-Newton first
+  // step), right for a warm start near the answer (2 iterations a frame for the humanoid following a
+  // smooth path, against 8 with 1); starts from rest, mid-range or a random restart are far from the
+  // answer, where 1 saves the rejected first steps (half the iterations on the Panda-like arm, a third
+  // on the humanoid of the convergence tests). The kCeres backend keeps Ceres' own default.
+  double initial_trust_region_radius = 1;      // rest / mid-range starts and restarts
+  double warm_start_trust_region_radius = 1e4;  // the first attempt of an IkStart::kPose start
+  double min_relative_decrease = 1e-3;       // in [0, 1): a step is accepted when actual / predicted > this
+  double function_tolerance = 1e-6;          // >= 0: stall when |Δcost| <= function_tolerance * cost
+  double gradient_tolerance = 1e-10;         // >= 0: stall when max |x - Project(x - g)| <= this
+  double parameter_tolerance = 1e-8;         // >= 0: stall when |dx| <= tolerance * (|x| + tolerance)
+  // Slow progress counts as a stall too: every stall_iterations iterations (>= 1), the cost must have
+  // fallen by a fraction stall_relative_decrease (in [0, 1)) since the last check. Far, unreachable
+  // targets (large residuals, where Gauss-Newton's model is poor) otherwise crawl for hundreds of steps.
+  int stall_iterations = 10;
+  double stall_relative_decrease = 1e-3;
+
+  // False (and *error says which field and why) when a bound above is broken or a value is NaN.
+  bool IsValid(std::string* error) const;
+  Status Validate() const;  // kInvalidArgument with IsValid's message
+};
+
+class IkSolver {
+ public:
+  // Fails (kInvalidArgument) when options are invalid or the layout fails ValidateTargets (its values
+  // do not matter beyond that: only types, effectors and whether an aim has an `up` are fixed). Keeps
+  // pointers to `rig` (and through it the skeleton): both must outlive the solver.
+  static Result<IkSolver> Create(const IkRig& rig, std::span<const IkTarget> layout, const IkSolverOptions& options = {});
+
+  IkSolver(IkSolver&&) noexcept;
+  IkSolver& operator=(IkSolver&&) noexcept;
+  ~IkSolver();
+
+  // Solves for `targets` (model space) starting as options().start says, writing the free joints' local
+  // rotations and the root translation into *pose (other joints keep pose's values: its translations,
+  // scales and locked rotations are part of the problem). invalid_input, with *pose untouched and the
+  // message naming the cause, when: targets fail ValidateTargets; they differ from the layout in count,
+  // type, effector or aim `up` (zero or not); pose is null, has the wrong joint count or holds NaN/Inf.
+  void Solve(std::span<const IkTarget> targets, Pose* pose, IkReport* report);
+  IkReport Solve(std::span<const IkTarget> targets, Pose* pose);  // the same, returning a fresh report
+
+  Status SetOptions(const IkSolverOptions& options);  // validated; nothing reallocated
+  const IkSolverOptions& options() const;
+  const IkRig& rig() const;
+  int num_residuals() const;  // target residual rows (regularisation excluded)
+
+  // The target residuals (num_residuals()) and, when `jacobian` is not empty, their Jacobian
+  // (num_residuals() x rig().num_params(), row-major) at parameters x over `base`'s non-free values.
+  // For tests and tools; allocates nothing. Fails like Solve on bad input, or when a size is wrong.
+  Status EvaluateResiduals(std::span<const IkTarget> targets, const Pose& base, std::span<const double> x,
+                           std::span<double> residuals, std::span<double> jacobian);
+
+  struct Impl;
+
+ private:
+  explicit IkSolver(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+// One-off convenience: creates a solver for `targets` and solves once (allocates; for tools and tests).
+IkReport SolveIk(const IkRig& rig, std::span<const IkTarget> targets, const IkSolverOptions& options, Pose* pose);
+
+}  // namespace rigsolve

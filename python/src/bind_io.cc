@@ -1,0 +1,523 @@
+// io/: the glTF document (skins, meshes, animations), reading .gltf / .glb, writing .glb, and the
+// generated sample character.
+#include <pybind11/stl.h>
+
+#include <climits>
+#include <optional>
+
+#include "common.h"
+#include "rigsolve/io/gltf.h"
+#include "rigsolve/io/sample_character.h"
+#include "types.h"
+
+namespace rigsolve::python {
+
+// ---- Canonical arrays -------------------------------------------------------------------------------
+
+py::object CanonPositions(const py::object& obj) {
+  if (obj.is_none()) throw py::type_error("positions: a primitive needs (V, 3) positions, got None");
+  return Float64Array(obj, "positions", {-1, 3}, "(V, 3)");
+}
+
+py::object CanonNormals(const py::object& obj) {
+  if (obj.is_none()) return py::none();
+  return Float64Array(obj, "normals", {-1, 3}, "(V, 3)");
+}
+
+py::object CanonFaces(const py::object& obj) {
+  if (obj.is_none()) return py::none();
+  py::array a = AsArray(obj, "faces");
+  RequireInteger(a, "faces");
+  CheckShape(a, "faces", {-1, 3}, "(F, 3)");
+  py::array_t<int64_t, py::array::c_style> wide =
+      py::array_t<int64_t, py::array::c_style | py::array::forcecast>::ensure(a);
+  for (py::ssize_t i = 0; i < wide.size(); ++i) {
+    const int64_t x = wide.data()[i];
+    if (x < 0 || x > INT_MAX) {
+      throw py::value_error("faces[" + std::to_string(i / 3) + ", " + std::to_string(i % 3) +
+                            "] = " + std::to_string(x) + " is not a vertex index");
+    }
+  }
+  return py::array_t<int32_t, py::array::c_style | py::array::forcecast>::ensure(a);
+}
+
+py::object CanonJointIndices(const py::object& obj) {
+  if (obj.is_none()) return py::none();
+  py::array a = AsArray(obj, "joint_indices");
+  RequireInteger(a, "joint_indices");
+  CheckShape(a, "joint_indices", {-1, -1}, "(V, k)");
+  py::array_t<int64_t, py::array::c_style> wide =
+      py::array_t<int64_t, py::array::c_style | py::array::forcecast>::ensure(a);
+  for (py::ssize_t i = 0; i < wide.size(); ++i) {
+    const int64_t x = wide.data()[i];
+    if (x < 0 || x > 65535) {
+      throw py::value_error("joint_indices: " + std::to_string(x) + " is outside [0, 65535]");
+    }
+  }
+  return py::array_t<uint16_t, py::array::c_style | py::array::forcecast>::ensure(a);
+}
+
+py::object CanonJointWeights(const py::object& obj) {
+  if (obj.is_none()) return py::none();
+  py::array a = AsArray(obj, "joint_weights");
+  RequireReal(a, "joint_weights");
+  CheckShape(a, "joint_weights", {-1, -1}, "(V, k)");
+  return py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(a);
+}
+
+namespace {
+
+py::list NewList(const py::object& items) {
+  if (items.is_none()) return py::list();
+  PyObject* l = PySequence_List(items.ptr());
+  if (!l) throw py::error_already_set();
+  return py::reinterpret_steal<py::list>(l);
+}
+
+template <typename T>
+T& CastItem(const py::object& item, const std::string& where, const char* type_name) {
+  if (!py::isinstance<T>(item)) {
+    throw py::type_error(where + ": expected a rigsolve." + type_name + ", got " +
+                         py::str(py::type::handle_of(item).attr("__name__")).cast<std::string>());
+  }
+  return item.cast<T&>();
+}
+
+std::string Plural(size_t n, const char* word) { return std::to_string(n) + " " + word + (n == 1 ? "" : "s"); }
+
+// ---- C++ <-> Python documents --------------------------------------------------------------------
+
+MeshPrimitive PrimitiveToCpp(const PyPrimitive& p, const std::string& where) {
+  MeshPrimitive out;
+  CArrayD pos = CanonPositions(p.positions).cast<CArrayD>();
+  const py::ssize_t v = pos.shape(0);
+  out.positions = Eigen::Map<const Points3d>(pos.data(), v, 3);
+  py::object n = CanonNormals(p.normals);
+  if (!n.is_none()) {
+    CArrayD na = n.cast<CArrayD>();
+    if (na.shape(0) != v) {
+      throw py::value_error(where + ".normals: " + std::to_string(na.shape(0)) + " normals for " + std::to_string(v) +
+                            " positions");
+    }
+    out.normals = Eigen::Map<const Points3d>(na.data(), v, 3);
+  }
+  py::object f = CanonFaces(p.faces);
+  if (!f.is_none()) {
+    auto fa = f.cast<py::array_t<int32_t, py::array::c_style>>();
+    out.indices.assign(fa.data(), fa.data() + fa.size());
+  }
+  py::object ji = CanonJointIndices(p.joint_indices), jw = CanonJointWeights(p.joint_weights);
+  if (ji.is_none() != jw.is_none()) {
+    throw py::value_error(where + ": joint_indices and joint_weights must be given together");
+  }
+  if (!ji.is_none()) {
+    auto ia = ji.cast<py::array_t<uint16_t, py::array::c_style>>();
+    auto wa = jw.cast<py::array_t<float, py::array::c_style>>();
+    if (ia.shape(0) != v || wa.shape(0) != v || ia.shape(1) != wa.shape(1)) {
+      throw py::value_error(where + ": joint_indices " + ShapeString(ia) + " and joint_weights " + ShapeString(wa) +
+                            " must both be (V, k) with V = " + std::to_string(v));
+    }
+    out.weights.influences = static_cast<int>(ia.shape(1));
+    out.weights.joints.assign(ia.data(), ia.data() + ia.size());
+    out.weights.weights.assign(wa.data(), wa.data() + wa.size());
+  }
+  out.influence_sets = p.influence_sets;
+  return out;
+}
+
+PyPrimitive PrimitiveFromCpp(MeshPrimitive&& p) {
+  PyPrimitive out;
+  const py::ssize_t v = p.positions.rows();
+  out.positions = AdoptArray<double>(std::move(p.positions), {v, 3});
+  out.normals = p.normals.rows() > 0 ? py::object(AdoptArray<double>(std::move(p.normals), {v, 3})) : py::none();
+  // Indices are < 2^26 (the reader's accessor limit), so the uint32 buffer is read as int32 in place.
+  const py::ssize_t f = static_cast<py::ssize_t>(p.indices.size() / 3);
+  out.faces = p.indices.empty() ? py::none() : py::object(AdoptArray<int32_t>(std::move(p.indices), {f, 3}));
+  if (p.weights.influences > 0) {
+    const py::ssize_t k = p.weights.influences;
+    out.joint_indices = AdoptArray<uint16_t>(std::move(p.weights.joints), {v, k});
+    out.joint_weights = AdoptArray<float>(std::move(p.weights.weights), {v, k});
+  } else {
+    out.joint_indices = py::none();
+    out.joint_weights = py::none();
+  }
+  out.influence_sets = p.influence_sets;
+  return out;
+}
+
+}  // namespace
+
+PyDocument DocumentFromCpp(GltfDocument&& doc) {
+  PyDocument out;
+  for (Skin& s : doc.skins) {
+    PySkin ps;
+    ps.name = s.name;
+    ps.skeleton = std::make_shared<Skeleton>(std::move(s.skeleton));
+    const py::ssize_t n = static_cast<py::ssize_t>(s.joint_of_slot.size());
+    ps.joint_of_slot = AdoptArray<int32_t>(std::move(s.joint_of_slot), {n});
+    out.skins.append(py::cast(std::move(ps)));
+  }
+  for (Mesh& m : doc.meshes) {
+    PyMesh pm;
+    pm.name = m.name;
+    pm.skin = m.skin;
+    for (MeshPrimitive& p : m.primitives) pm.primitives.append(py::cast(PrimitiveFromCpp(std::move(p))));
+    out.meshes.append(py::cast(std::move(pm)));
+  }
+  for (Animation& a : doc.animations) {
+    ThrowIfError(a.Validate());  // sampling requires it; the reader already guarantees it
+    out.animations.append(py::cast(std::make_shared<Animation>(std::move(a))));
+  }
+  for (Diagnostic& d : doc.diagnostics) out.diagnostics.append(py::cast(PyDiagnostic{d.code, d.message}));
+  out.num_static_meshes = doc.num_static_meshes;
+  return out;
+}
+
+GltfDocument DocumentToCpp(const PyDocument& doc) {
+  GltfDocument out;
+  for (size_t i = 0; i < doc.skins.size(); ++i) {
+    const std::string where = "skins[" + std::to_string(i) + "]";
+    const PySkin& s = CastItem<PySkin>(doc.skins[i], where, "Skin");
+    if (!s.skeleton) throw py::value_error(where + ": no skeleton");
+    Skin cs;
+    cs.name = s.name;
+    cs.skeleton = *s.skeleton;
+    if (!s.joint_of_slot.is_none()) {
+      py::array_t<int64_t, py::array::c_style> slots =
+          Int64Array(s.joint_of_slot, where + ".joint_of_slot", {-1}, "(S,)");
+      for (py::ssize_t k = 0; k < slots.size(); ++k) cs.joint_of_slot.push_back(static_cast<int>(slots.data()[k]));
+    }
+    out.skins.push_back(std::move(cs));
+  }
+  for (size_t i = 0; i < doc.meshes.size(); ++i) {
+    const std::string where = "meshes[" + std::to_string(i) + "]";
+    const PyMesh& m = CastItem<PyMesh>(doc.meshes[i], where, "Mesh");
+    Mesh cm;
+    cm.name = m.name;
+    cm.skin = m.skin;
+    for (size_t p = 0; p < m.primitives.size(); ++p) {
+      const std::string pw = where + ".primitives[" + std::to_string(p) + "]";
+      cm.primitives.push_back(PrimitiveToCpp(CastItem<PyPrimitive>(m.primitives[p], pw, "MeshPrimitive"), pw));
+    }
+    out.meshes.push_back(std::move(cm));
+  }
+  for (size_t i = 0; i < doc.animations.size(); ++i) {
+    const py::object& item = doc.animations[i];
+    const std::string where = "animations[" + std::to_string(i) + "]";
+    if (!py::isinstance<Animation>(item)) {
+      throw py::type_error(where + ": expected a rigsolve.Animation, got " +
+                           py::str(py::type::handle_of(item).attr("__name__")).cast<std::string>());
+    }
+    out.animations.push_back(item.cast<const Animation&>());
+  }
+  for (size_t i = 0; i < doc.diagnostics.size(); ++i) {
+    const PyDiagnostic& d =
+        CastItem<PyDiagnostic>(doc.diagnostics[i], "diagnostics[" + std::to_string(i) + "]", "Diagnostic");
+    out.diagnostics.push_back({d.code, d.message});
+  }
+  out.num_static_meshes = doc.num_static_meshes;
+  return out;
+}
+
+namespace {
+
+std::string FsPath(const py::object& path) {
+  return py::str(py::module_::import("os").attr("fsdecode")(path)).cast<std::string>();
+}
+
+PyDocument ReadFile(const py::object& path, int64_t max_elements) {
+  const std::string p = FsPath(path);
+  GltfReadOptions options;
+  options.max_accessor_elements = max_elements;
+  std::optional<Result<GltfDocument>> r;
+  {
+    py::gil_scoped_release release;
+    r.emplace(ReadGltf(p, options));
+  }
+  return DocumentFromCpp(ValueOrThrow(std::move(*r)));
+}
+
+PyDocument ReadBytes(py::buffer data, const std::string& base_dir, int64_t max_elements) {
+  py::buffer_info info = data.request();
+  if (info.ndim != 1 || info.itemsize != 1) throw py::type_error("data: expected bytes (a 1-D byte buffer)");
+  GltfReadOptions options;
+  options.max_accessor_elements = max_elements;
+  std::optional<Result<GltfDocument>> r;
+  {
+    py::gil_scoped_release release;
+    r.emplace(ReadGltfFromMemory(
+        std::span<const uint8_t>(static_cast<const uint8_t*>(info.ptr), static_cast<size_t>(info.size)), base_dir,
+        options));
+  }
+  return DocumentFromCpp(ValueOrThrow(std::move(*r)));
+}
+
+GltfWriteOptions WriteOptions(int influence_sets, const std::string& generator) {
+  GltfWriteOptions o;
+  o.influence_sets = influence_sets;
+  o.generator = generator;
+  return o;
+}
+
+void WriteFile(const py::object& path, const PyDocument& doc, int influence_sets, const std::string& generator) {
+  const std::string p = FsPath(path);
+  const GltfDocument cpp = DocumentToCpp(doc);
+  const GltfWriteOptions options = WriteOptions(influence_sets, generator);
+  Status s;
+  {
+    py::gil_scoped_release release;
+    s = WriteGlb(p, cpp, options);
+  }
+  ThrowIfError(s);
+}
+
+py::bytes WriteBytes(const PyDocument& doc, int influence_sets, const std::string& generator) {
+  const GltfDocument cpp = DocumentToCpp(doc);
+  const GltfWriteOptions options = WriteOptions(influence_sets, generator);
+  std::optional<Result<std::vector<uint8_t>>> r;
+  {
+    py::gil_scoped_release release;
+    r.emplace(WriteGlbToMemory(cpp, options));
+  }
+  const std::vector<uint8_t> bytes = ValueOrThrow(std::move(*r));
+  return py::bytes(reinterpret_cast<const char*>(bytes.data()), bytes.size());
+}
+
+}  // namespace
+
+void BindIo(py::module_& m) {
+  py::class_<PyDiagnostic>(m, "Diagnostic", "A spec violation or skipped feature noticed while reading a file.")
+      .def(py::init([](std::string code, std::string message) {
+             return PyDiagnostic{std::move(code), std::move(message)};
+           }),
+           py::arg("code"), py::arg("message"))
+      .def_readonly("code", &PyDiagnostic::code, "A validator-like code, e.g. 'WEIGHTS_NON_NORMALIZED'.")
+      .def_readonly("message", &PyDiagnostic::message)
+      .def("__repr__", [](const PyDiagnostic& d) { return "Diagnostic('" + d.code + "', '" + d.message + "')"; });
+
+  py::class_<PyPrimitive>(m, "MeshPrimitive", R"doc(
+One triangle primitive of a mesh, as numpy arrays (assigning an array converts it to the dtype below,
+copying only when it has another dtype or layout; reading gives the stored array, so in-place edits stick).
+
+Attributes:
+    positions: (V, 3) float64, bind-time model space (glTF POSITION), metres.
+    normals: (V, 3) float64 unit normals, or None.
+    faces: (F, 3) int32 triangle corner indices (counter-clockwise seen from outside), or None for a
+        non-indexed primitive (vertices 3i, 3i+1, 3i+2 form triangle i).
+    joint_indices: (V, k) uint16 skeleton joint indices (the skin's Skeleton order, not the file's
+        joint slots), or None for a static primitive.
+    joint_weights: (V, k) float32 weights (unused slots 0), or None.
+    influence_sets: how many JOINTS_n / WEIGHTS_n pairs the file held (k = 4 * influence_sets).
+)doc")
+      .def(py::init([](const py::object& positions, const py::object& normals, const py::object& faces,
+                       const py::object& ji, const py::object& jw, int influence_sets) {
+             PyPrimitive p;
+             p.positions = CanonPositions(positions);
+             p.normals = CanonNormals(normals);
+             p.faces = CanonFaces(faces);
+             p.joint_indices = CanonJointIndices(ji);
+             p.joint_weights = CanonJointWeights(jw);
+             p.influence_sets = influence_sets;
+             return p;
+           }),
+           py::arg("positions"), py::arg("normals") = py::none(), py::arg("faces") = py::none(),
+           py::arg("joint_indices") = py::none(), py::arg("joint_weights") = py::none(), py::arg("influence_sets") = 0)
+      .def_property(
+          "positions", [](const PyPrimitive& p) { return p.positions; },
+          [](PyPrimitive& p, const py::object& v) { p.positions = CanonPositions(v); },
+          "(V, 3) float64, bind-time model space, metres.")
+      .def_property(
+          "normals", [](const PyPrimitive& p) { return p.normals; },
+          [](PyPrimitive& p, const py::object& v) { p.normals = CanonNormals(v); },
+          "(V, 3) float64 unit normals, or None.")
+      .def_property(
+          "faces", [](const PyPrimitive& p) { return p.faces; },
+          [](PyPrimitive& p, const py::object& v) { p.faces = CanonFaces(v); },
+          "(F, 3) int32 triangle indices, or None.")
+      .def_property(
+          "joint_indices", [](const PyPrimitive& p) { return p.joint_indices; },
+          [](PyPrimitive& p, const py::object& v) { p.joint_indices = CanonJointIndices(v); },
+          "(V, k) uint16 skeleton joint indices, or None.")
+      .def_property(
+          "joint_weights", [](const PyPrimitive& p) { return p.joint_weights; },
+          [](PyPrimitive& p, const py::object& v) { p.joint_weights = CanonJointWeights(v); },
+          "(V, k) float32 weights, or None.")
+      .def_readwrite("influence_sets", &PyPrimitive::influence_sets)
+      .def_property_readonly(
+          "num_vertices", [](const PyPrimitive& p) { return p.positions.cast<py::array>().shape(0); }, "V.")
+      .def(
+          "dense_weights",
+          [](const PyPrimitive& p, int num_joints) {
+            if (p.joint_indices.is_none()) throw py::value_error("dense_weights: the primitive has no weights");
+            return DenseWeights(p.joint_indices, p.joint_weights, num_joints);
+          },
+          py::arg("num_joints"), "The weights as a dense (V, num_joints) float64 matrix (see rigsolve.dense_weights).")
+      .def("__repr__", [](const PyPrimitive& p) {
+        const py::ssize_t v = p.positions.cast<py::array>().shape(0);
+        std::string r = "MeshPrimitive(" + std::to_string(v) + " vertices";
+        if (!p.faces.is_none()) r += ", " + std::to_string(p.faces.cast<py::array>().shape(0)) + " triangles";
+        if (!p.joint_indices.is_none()) r += ", k=" + std::to_string(p.joint_indices.cast<py::array>().shape(1));
+        return r + ")";
+      });
+
+  py::class_<PyMesh>(m, "Mesh", R"doc(
+A mesh: primitives (a list of MeshPrimitive, edited in place) and the index of its skin in
+GltfDocument.skins (-1: a static mesh, already in model space).
+)doc")
+      .def(py::init([](std::string name, int skin, const py::object& primitives) {
+             return PyMesh{std::move(name), skin, NewList(primitives)};
+           }),
+           py::arg("name") = "", py::arg("skin") = -1, py::arg("primitives") = py::none())
+      .def_readwrite("name", &PyMesh::name)
+      .def_readwrite("skin", &PyMesh::skin, "Index into GltfDocument.skins, or -1.")
+      .def_property(
+          "primitives", [](const PyMesh& m) { return m.primitives; },
+          [](PyMesh& m, const py::object& v) { m.primitives = NewList(v); }, "list[MeshPrimitive].")
+      .def("__repr__", [](const PyMesh& m) {
+        return "Mesh('" + m.name + "', skin=" + std::to_string(m.skin) + ", " +
+               Plural(m.primitives.size(), "primitive") + ")";
+      });
+
+  py::class_<PySkin>(m, "Skin", R"doc(
+A skin: its Skeleton (the glTF skin's joints plus the non-joint ancestors between them and the scene
+root, depth-first; skeleton.source_indices are glTF node indices) and, for each skin.joints slot of the
+file, its skeleton joint (joint_of_slot, (S,) int32; empty for skins built in Python).
+)doc")
+      .def(py::init([](std::string name, std::shared_ptr<Skeleton> skeleton, const py::object& joint_of_slot) {
+             if (!skeleton) throw py::type_error("skeleton: expected a rigsolve.Skeleton, got None");
+             py::object slots =
+                 joint_of_slot.is_none()
+                     ? py::object(py::array_t<int32_t>({py::ssize_t{0}}))
+                     : py::object(py::array_t<int32_t, py::array::c_style | py::array::forcecast>::ensure(
+                           Int64Array(joint_of_slot, "joint_of_slot", {-1}, "(S,)")));
+             return PySkin{std::move(name), std::move(skeleton), slots};
+           }),
+           py::arg("name"), py::arg("skeleton"), py::arg("joint_of_slot") = py::none())
+      .def_readwrite("name", &PySkin::name)
+      .def_property(
+          "skeleton", [](const PySkin& s) { return s.skeleton; },
+          [](PySkin& s, std::shared_ptr<Skeleton> k) {
+            if (!k) throw py::type_error("skeleton: expected a rigsolve.Skeleton, got None");
+            s.skeleton = std::move(k);
+          },
+          "The Skeleton.")
+      .def_property_readonly(
+          "joint_of_slot", [](const PySkin& s) { return s.joint_of_slot; },
+          "(S,) int32: the skeleton joint of each glTF skin.joints slot.")
+      .def("__repr__", [](const PySkin& s) {
+        return "Skin('" + s.name + "', " + Plural(s.skeleton ? s.skeleton->num_joints() : 0, "joint") + ")";
+      });
+
+  py::class_<PyDocument>(m, "GltfDocument", R"doc(
+What rigsolve reads from and writes to glTF: skins (list[Skin]), meshes (list[Mesh]), animations
+(list[Animation]), diagnostics (list[Diagnostic]) and the number of static meshes the reader skipped.
+The lists are edited in place (doc.meshes.append(...)).
+)doc")
+      .def(py::init([](const py::object& skins, const py::object& meshes, const py::object& animations,
+                       const py::object& diagnostics) {
+             return PyDocument{NewList(skins), NewList(meshes), NewList(animations), NewList(diagnostics), 0};
+           }),
+           py::arg("skins") = py::none(), py::arg("meshes") = py::none(), py::arg("animations") = py::none(),
+           py::arg("diagnostics") = py::none())
+      .def_property(
+          "skins", [](const PyDocument& d) { return d.skins; },
+          [](PyDocument& d, const py::object& v) { d.skins = NewList(v); }, "list[Skin].")
+      .def_property(
+          "meshes", [](const PyDocument& d) { return d.meshes; },
+          [](PyDocument& d, const py::object& v) { d.meshes = NewList(v); }, "list[Mesh].")
+      .def_property(
+          "animations", [](const PyDocument& d) { return d.animations; },
+          [](PyDocument& d, const py::object& v) { d.animations = NewList(v); }, "list[Animation].")
+      .def_property(
+          "diagnostics", [](const PyDocument& d) { return d.diagnostics; },
+          [](PyDocument& d, const py::object& v) { d.diagnostics = NewList(v); }, "list[Diagnostic] (from the reader).")
+      .def_readwrite("num_static_meshes", &PyDocument::num_static_meshes,
+                     "Mesh instances without a skin in the file (not read).")
+      .def("__repr__", [](const PyDocument& d) {
+        return "GltfDocument(" + Plural(d.skins.size(), "skin") + ", " + Plural(d.meshes.size(), "mesh") + ", " +
+               Plural(d.animations.size(), "animation") + ", " + Plural(d.diagnostics.size(), "diagnostic") + ")";
+      });
+
+  const GltfReadOptions read_defaults;
+  m.def("read_gltf", &ReadFile, py::arg("path"), py::kw_only(),
+        py::arg("max_accessor_elements") = read_defaults.max_accessor_elements, R"doc(
+Reads a .gltf or .glb file (skins, skinned meshes, animations).
+
+Args:
+    path: a str or os.PathLike.
+    max_accessor_elements: upper bound on elements in one accessor, checked before allocating.
+
+Returns:
+    A GltfDocument. Positions are bind-time model space (the skinned mesh node's own transform is
+    ignored, as the spec requires), joint indices are skeleton joint indices, quaternions x, y, z, w.
+
+Raises:
+    RuntimeError: an unreadable, truncated or corrupt file (io_error, data_loss).
+    ValueError: invalid content (indices out of range, NaN/Inf, cycles, ...). The message names the
+        file and the item.
+
+The GIL is released while the file is read and parsed.
+)doc");
+  m.def("read_gltf_bytes", &ReadBytes, py::arg("data"), py::arg("base_dir") = "", py::kw_only(),
+        py::arg("max_accessor_elements") = read_defaults.max_accessor_elements,
+        "Reads a glTF document from bytes (.glb or .gltf JSON); base_dir resolves external buffer URIs\n"
+        "(empty: external URIs are an error). See read_gltf.");
+
+  const GltfWriteOptions write_defaults;
+  m.def("write_glb", &WriteFile, py::arg("path"), py::arg("document"), py::kw_only(),
+        py::arg("influence_sets") = write_defaults.influence_sets, py::arg("generator") = write_defaults.generator,
+        R"doc(
+Writes a document as a .glb that passes the Khronos validator (written to a temporary file beside
+`path`, then renamed into place).
+
+Args:
+    path: a str or os.PathLike.
+    document: a GltfDocument.
+    influence_sets: JOINTS_n / WEIGHTS_n sets per vertex (1-16): the top 4 * influence_sets weights of
+        each vertex, renormalised.
+    generator: the asset.generator string.
+
+Raises:
+    ValueError: invalid content (NaN, a skinned primitive without weights, a vertex whose weights are all
+        zero, indices out of range, ...); TypeError: a list item of the wrong type; RuntimeError: the OS
+        refused the write.
+)doc");
+  m.def("write_glb_bytes", &WriteBytes, py::arg("document"), py::kw_only(),
+        py::arg("influence_sets") = write_defaults.influence_sets, py::arg("generator") = write_defaults.generator,
+        "The bytes write_glb would write.");
+
+  const SampleCharacterOptions sc;
+  m.def(
+      "sample_character",
+      [](int num_bones, double length, double radius, int rings_per_bone, int segments, double bend_radians,
+         int num_frames, double fps) {
+        SampleCharacterOptions o;
+        o.num_bones = num_bones;
+        o.length = length;
+        o.radius = radius;
+        o.rings_per_bone = rings_per_bone;
+        o.segments = segments;
+        o.bend_radians = bend_radians;
+        o.num_frames = num_frames;
+        o.fps = fps;
+        std::optional<Result<GltfDocument>> r;
+        {
+          py::gil_scoped_release release;
+          r.emplace(MakeSampleCharacter(o));
+        }
+        return DocumentFromCpp(ValueOrThrow(std::move(*r)));
+      },
+      py::kw_only(), py::arg("num_bones") = sc.num_bones, py::arg("length") = sc.length, py::arg("radius") = sc.radius,
+      py::arg("rings_per_bone") = sc.rings_per_bone, py::arg("segments") = sc.segments,
+      py::arg("bend_radians") = sc.bend_radians, py::arg("num_frames") = sc.num_frames, py::arg("fps") = sc.fps, R"doc(
+A generated rigged character: a capped cylinder (radius, length in metres, along +Y) skinned to a chain
+of num_bones joints 'bone_0' (root, at the origin) ... and one LINEAR animation 'bend' (num_frames keys
+at fps; each joint rotates about its local Z by bend_radians * sin(2 pi f / (num_frames - 1))).
+
+Returns:
+    A GltfDocument with skins[0], meshes[0] (one primitive: positions, normals, faces, k = 4 weights with
+    at most two non-zero, summing to one) and animations[0].
+)doc");
+}
+
+}  // namespace rigsolve::python

@@ -1,0 +1,62 @@
+// The extension module rigsolve._rigsolve; python/rigsolve/__init__.py re-exports it as `rigsolve`.
+//
+// Bound so far (one file per C++ module): rig/ (bind_rig.cc), skin/ (bind_skin.cc), io/ (bind_io.cc).
+//
+// Extension points: each solver binds in its own file, registered here, in the same change that adds
+// the solver (issue 7). Options become keyword arguments whose defaults are read from the C++ option
+// struct (as rotation_centers() does with RotationCenterOptions); reports become read-only classes;
+// long solves release the GIL and take progress callbacks through PythonCallback (callbacks.h), which
+// also stops a solve on Ctrl-C. Add the functions to rigsolve/__init__.pyi and tests to
+// tests/python/test_<module>.py.
+//   void BindIk(py::module_& m);          // ik/: IkRig from JSON or dicts, targets, solve report
+//   void BindPoseFit(py::module_& m);     // fitting/: pose fitting to observed meshes
+//   void BindWeightFit(py::module_& m);   // fitting/: weight fitting (examples/python/fit_weights.py)
+//   void BindDecompose(py::module_& m);   // fitting/: SSDR-style decomposition
+#include <pybind11/pybind11.h>
+
+#include <thread>
+
+#include "callbacks.h"
+#include "common.h"
+
+namespace rigsolve::python {
+
+void BindInternal(py::module_& m) {
+  // A test hook for callbacks.h: calls callback(i) for i < n from C++ with the GIL released, stopping
+  // when it returns False, raises, or Ctrl-C arrives; returns the number of calls that continued.
+  m.def(
+      "_callback_loop",
+      [](int n, py::object callback, double sleep_seconds) {
+        PythonCallback cb(std::move(callback));
+        int done = 0;
+        {
+          py::gil_scoped_release release;
+          for (int i = 0; i < n; ++i) {
+            if (sleep_seconds > 0) std::this_thread::sleep_for(std::chrono::duration<double>(sleep_seconds));
+            if (!cb(i)) break;
+            ++done;
+          }
+        }
+        cb.RethrowIfFailed();
+        return done;
+      },
+      py::arg("n"), py::arg("callback"), py::arg("sleep_seconds") = 0.0);
+}
+
+}  // namespace rigsolve::python
+
+PYBIND11_MODULE(_rigsolve, m) {
+  namespace rp = rigsolve::python;
+  m.doc() = R"doc(
+rigsolve: skinning, forward kinematics and glTF I/O for numpy.
+
+Conventions: metres, radians, seconds; right-handed, +Y up (glTF). Quaternions are (..., 4) arrays in
+x, y, z, w order (glTF's and Eigen's). Vertices are (V, 3), faces (F, 3), transforms (J, 4, 4),
+weights (V, k) index + (V, k) weight pairs (dense_weights() gives (V, J)). Failed C++ calls raise
+ValueError (bad input) or RuntimeError (everything else) with the C++ message.
+)doc";
+  rp::BindRig(m);
+  rp::BindSkin(m);
+  rp::BindIo(m);
+  rp::BindInternal(m);
+}

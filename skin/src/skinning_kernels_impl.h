@@ -1,0 +1,569 @@
+// Internal: the batch skinning kernels, written once and compiled per instruction set. Include only from
+// a skinning_kernels_<isa>.cc that defines RIGSOLVE_KERNEL_TABLE (the table's name) and
+// RIGSOLVE_KERNEL_VECTOR_BYTES (its native vector width: 16, 32 or 64) first.
+//
+// Shape of every kernel: the range is cut into blocks of kSkinningBlock vertices. Per block,
+//   1. load: the block's positions (normals, centres, blend factors) from their strided streams into
+//      structure-of-arrays buffers;
+//   2. blend: per vertex, the k palette entries (16 values each) weighted and summed into one entry;
+//      the loop over the 16 values is one 512-bit FMA per influence (AVX-512), two 256-bit (AVX2) or
+//      four 128-bit (baseline);
+//   3. transform: over the block's vertices in SoA form, entry -> affine map A|b -> position and normal;
+//      the compiler vectorises this loop across vertices (reading the blended entries transposes them
+//      with permutes);
+//   4. store: SoA results to the strided output streams.
+// Lanes past the end of the last block are zero-filled and computed but never stored, so every vertex
+// goes through the same instructions wherever a range starts: results do not depend on how a mesh is
+// split (RunParallel is bitwise equal to Run).
+//
+// No Eigen, no standard-library templates in here (see skinning_kernels.h); everything has internal
+// linkage.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <cstring>
+#include <type_traits>  // compile-time traits only: nothing with linkage
+
+#include "skinning_kernels.h"
+
+#if !defined(RIGSOLVE_KERNEL_TABLE) || !defined(RIGSOLVE_KERNEL_VECTOR_BYTES)
+#error "define RIGSOLVE_KERNEL_TABLE and RIGSOLVE_KERNEL_VECTOR_BYTES before including skinning_kernels_impl.h"
+#endif
+
+// No floating-point traps are relied on here; without this GCC may not speculate the arithmetic of
+// `c ? a : b` and then cannot if-convert (and so vectorise) the transform loop. (A per-function
+// optimisation flag, which a pragma can set, unlike -fno-math-errno.)
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC optimize("no-trapping-math")
+#endif
+
+// Every helper is forced inline into its kernel: the vectoriser needs the whole block loop in one body.
+#define RIGSOLVE_KERNEL_INLINE inline __attribute__((always_inline))
+
+namespace rigsolve::internal {
+namespace {
+
+constexpr int kB = 32;   // == kSkinningBlock (checked in skinning_job.cc)
+constexpr int kL = 16;   // linear palette entry: 3x4 row-major + 4 zeros
+constexpr int kR = 32;   // rigid palette entry: stretch 9 row-major + 7 zeros, real 4, dual 4, 8 zeros
+constexpr int kQ = 16;   // offset of the real part in a rigid entry
+
+enum Method { kLbs = 0, kDqs = 1, kCor = 2, kBlend = 3 };
+
+// 1 / sqrt(x) for normal x > 0: a bit-level estimate (relative error < 3.5e-2) refined by Newton steps
+// y <- y (3/2 - x y² / 2), whose error e becomes 1.5 e² each time: 3 steps for float (3e-11), 4 for
+// double (1e-21) reach the type's precision (a few ulp from the rounded 1 / sqrt). Written so because GCC vectorises sqrt only
+// under -fno-math-errno, which a target pragma cannot set, and these units are built with the
+// library's flags.
+RIGSOLVE_KERNEL_INLINE float RsqrtEstimate(float x) {
+  uint32_t i;
+  std::memcpy(&i, &x, sizeof(i));
+  i = 0x5f3759dfu - (i >> 1);
+  float y;
+  std::memcpy(&y, &i, sizeof(y));
+  return y;
+}
+RIGSOLVE_KERNEL_INLINE double RsqrtEstimate(double x) {
+  uint64_t i;
+  std::memcpy(&i, &x, sizeof(i));
+  i = 0x5fe6eb50c7b537a9ull - (i >> 1);
+  double y;
+  std::memcpy(&y, &i, sizeof(y));
+  return y;
+}
+template <typename T>
+RIGSOLVE_KERNEL_INLINE T Rsqrt(T x) {
+  T y = RsqrtEstimate(x);
+  const T h = T(0.5) * x;
+  y = y * (T(1.5) - h * y * y);
+  y = y * (T(1.5) - h * y * y);
+  y = y * (T(1.5) - h * y * y);
+  if constexpr (sizeof(T) > 4) y = y * (T(1.5) - h * y * y);
+  return y;
+}
+
+template <typename T, int K = 1>
+struct alignas(64) Block {
+  T lin[kB][kL];   // blended linear entries (LBS, CoR, blend)
+  T str[kB][8];    // blended stretch s00 .. s21 (DQS, CoR, blend)
+  T s22[kB];       // and its last value
+  T qs[K][kB][8];  // each influence's real and dual parts times its weight, before sign alignment
+  T wv[K][kB];     // each influence's weight, −1 for an index past the palette
+  T px[kB], py[kB], pz[kB];
+  T nx[kB], ny[kB], nz[kB];
+  T cx[kB], cy[kB], cz[kB];
+  T al[kB];
+  T ox[kB], oy[kB], oz[kB];
+  T onx[kB], ony[kB], onz[kB];
+  T aff[12][kB];   // per-lane affine maps A|b (DQS, CoR, blend: computed in one pass, applied in another)
+};
+
+template <typename T>
+RIGSOLVE_KERNEL_INLINE const T* At(const char* base, size_t v, size_t stride) {
+  return reinterpret_cast<const T*>(base + v * stride);
+}
+
+// Strided 3-vectors to and from the block's SoA buffers. The two common layouts get loops with
+// compile-time strides, which the compiler vectorises (de-interleaving packed xyz with permutes; plain
+// copies for planar arrays); any other layout takes the general scalar loop.
+template <typename T>
+RIGSOLVE_KERNEL_INLINE void LoadVec3(const char* base, size_t s, size_t cs, size_t first, int n, T* __restrict x,
+                                     T* __restrict y, T* __restrict z) {
+  if (n == kB && cs == sizeof(T) && s == 3 * sizeof(T)) {  // packed V x 3
+    const T* __restrict p = reinterpret_cast<const T*>(base + first * s);
+    for (int v = 0; v < kB; ++v) {
+      x[v] = p[3 * v];
+      y[v] = p[3 * v + 1];
+      z[v] = p[3 * v + 2];
+    }
+    return;
+  }
+  if (n == kB && s == sizeof(T)) {  // planar x[], y[], z[]
+    const T* __restrict px = reinterpret_cast<const T*>(base + first * s);
+    const T* __restrict py = reinterpret_cast<const T*>(base + first * s + cs);
+    const T* __restrict pz = reinterpret_cast<const T*>(base + first * s + 2 * cs);
+    for (int v = 0; v < kB; ++v) {
+      x[v] = px[v];
+      y[v] = py[v];
+      z[v] = pz[v];
+    }
+    return;
+  }
+  for (int v = 0; v < n; ++v) {
+    const char* p = base + (first + v) * s;
+    x[v] = *reinterpret_cast<const T*>(p);
+    y[v] = *reinterpret_cast<const T*>(p + cs);
+    z[v] = *reinterpret_cast<const T*>(p + 2 * cs);
+  }
+  for (int v = n; v < kB; ++v) x[v] = y[v] = z[v] = T(0);
+}
+
+template <typename T>
+RIGSOLVE_KERNEL_INLINE void StoreVec3(char* base, size_t s, size_t cs, size_t first, int n, const T* __restrict x,
+                                      const T* __restrict y, const T* __restrict z) {
+  if (n == kB && cs == sizeof(T) && s == 3 * sizeof(T)) {
+    T* __restrict p = reinterpret_cast<T*>(base + first * s);
+    for (int v = 0; v < kB; ++v) {
+      p[3 * v] = x[v];
+      p[3 * v + 1] = y[v];
+      p[3 * v + 2] = z[v];
+    }
+    return;
+  }
+  if (n == kB && s == sizeof(T)) {
+    T* __restrict px = reinterpret_cast<T*>(base + first * s);
+    T* __restrict py = reinterpret_cast<T*>(base + first * s + cs);
+    T* __restrict pz = reinterpret_cast<T*>(base + first * s + 2 * cs);
+    for (int v = 0; v < kB; ++v) {
+      px[v] = x[v];
+      py[v] = y[v];
+      pz[v] = z[v];
+    }
+    return;
+  }
+  for (int v = 0; v < n; ++v) {
+    char* p = base + (first + v) * s;
+    *reinterpret_cast<T*>(p) = x[v];
+    *reinterpret_cast<T*>(p + cs) = y[v];
+    *reinterpret_cast<T*>(p + 2 * cs) = z[v];
+  }
+}
+
+RIGSOLVE_KERNEL_INLINE uint32_t Clamp(uint16_t j, uint32_t num_joints) { return j < num_joints ? j : num_joints; }
+
+// Rows of palette values as arrays of the unit's native vectors (GCC's vector extension): 16 floats are
+// one zmm (AVX-512), two ymm (AVX2) or four xmm (baseline). Native widths matter: a 64-byte vector type
+// in an AVX2 unit is lowered piecewise and, under register pressure, element by element.
+template <typename T, int kBytes>
+struct NativeVector;
+template <>
+struct NativeVector<float, 16> { typedef float type __attribute__((vector_size(16))); };
+template <>
+struct NativeVector<float, 32> { typedef float type __attribute__((vector_size(32))); };
+template <>
+struct NativeVector<float, 64> { typedef float type __attribute__((vector_size(64))); };
+template <>
+struct NativeVector<double, 16> { typedef double type __attribute__((vector_size(16))); };
+template <>
+struct NativeVector<double, 32> { typedef double type __attribute__((vector_size(32))); };
+template <>
+struct NativeVector<double, 64> { typedef double type __attribute__((vector_size(64))); };
+
+template <typename T, int N>
+struct Row {
+  static constexpr int kMaxLanes = RIGSOLVE_KERNEL_VECTOR_BYTES / static_cast<int>(sizeof(T));
+  static constexpr int kLanes = kMaxLanes < N ? kMaxLanes : N;
+  static constexpr int kChunks = N / kLanes;
+  using V = typename NativeVector<T, kLanes * static_cast<int>(sizeof(T))>::type;
+  V v[kChunks];
+
+  static RIGSOLVE_KERNEL_INLINE Row Load(const T* p) {
+    Row r;
+    for (int c = 0; c < kChunks; ++c) std::memcpy(&r.v[c], p + c * kLanes, sizeof(V));
+    return r;
+  }
+  static RIGSOLVE_KERNEL_INLINE Row Zero() {
+    Row r;
+    for (int c = 0; c < kChunks; ++c) r.v[c] = V{};
+    return r;
+  }
+  RIGSOLVE_KERNEL_INLINE void Store(T* p) const {
+    for (int c = 0; c < kChunks; ++c) std::memcpy(p + c * kLanes, &v[c], sizeof(V));
+  }
+  // this += w * x
+  RIGSOLVE_KERNEL_INLINE void AddScaled(T w, const Row& x) {
+    for (int c = 0; c < kChunks; ++c) v[c] += w * x.v[c];
+  }
+  RIGSOLVE_KERNEL_INLINE Row Scaled(T w) const {
+    Row r;
+    for (int c = 0; c < kChunks; ++c) r.v[c] = w * v[c];
+    return r;
+  }
+};
+
+// Linear blend: out = Σ w_i lin[j_i] (16 values).
+template <typename T, int K>
+RIGSOLVE_KERNEL_INLINE void BlendLinear(const T* __restrict pal, uint32_t nj, const uint16_t* ji, const float* wi,
+                                        T* __restrict out) {
+  Row<T, kL> acc = Row<T, kL>::Load(pal + static_cast<size_t>(Clamp(ji[0], nj)) * kL).Scaled(T(wi[0]));
+  for (int i = 1; i < K; ++i) {
+    acc.AddScaled(T(wi[i]), Row<T, kL>::Load(pal + static_cast<size_t>(Clamp(ji[i], nj)) * kL));
+  }
+  acc.Store(out);
+}
+
+// Lane v of a block: identity stretch, and one influence of weight 1 with the identity motion.
+template <typename T, int K>
+RIGSOLVE_KERNEL_INLINE void SetIdentityRigid(Block<T, K>* blk, int v) {
+  for (int c = 0; c < 8; ++c) blk->str[v][c] = T(0);
+  blk->str[v][0] = blk->str[v][4] = blk->s22[v] = T(1);  // S = I
+  for (int i = 0; i < K; ++i) {
+    for (int c = 0; c < 8; ++c) blk->qs[i][v][c] = T(0);
+    blk->wv[i][v] = T(0);
+  }
+  blk->qs[0][v][3] = T(1);  // real = identity rotation
+  blk->wv[0][v] = T(1);
+}
+
+// Rigid blend as dqs.h / cor.h do it, in two steps. Here, per vertex: each influence's real and dual
+// parts times its weight (qs, not yet sign-aligned), its weight (wv), and the stretch blend Σ w_i S_i.
+// AlignRigid() then, vectorised across the block, finds the pivot, aligns signs and sums. Rare branches:
+// with all weights zero, the first valid influence's unweighted parts stand in as the pivot (so that
+// the result is its rigid motion times the zero stretch, as dqs.h gives), and with no valid influence
+// at all the result is the identity (for CoR the linear entry too). An index past the palette reads the
+// palette's zero entry; with a non-zero weight on it (a caller's error: the templates assert) it may be
+// chosen as pivot, which changes only sign choices, or degenerate the blend (unspecified values).
+template <typename T, int kMethod, int K>
+RIGSOLVE_KERNEL_INLINE void BlendRigid(const T* __restrict pal, uint32_t nj, const uint16_t* ji, const float* wi,
+                                       Block<T, K>* __restrict blk, int v) {
+  Row<T, 16> acc_s = Row<T, 16>::Zero();
+  uint32_t any_weight = 0;
+  for (int i = 0; i < K; ++i) {
+    const T* p = pal + static_cast<size_t>(Clamp(ji[i], nj)) * kR;
+    uint32_t bits;
+    std::memcpy(&bits, &wi[i], sizeof(bits));
+    any_weight |= bits & 0x7fffffffu;
+    const T w = T(wi[i]);
+    blk->wv[i][v] = w;
+    acc_s.AddScaled(w, Row<T, 16>::Load(p));
+    Row<T, 8>::Load(p + kQ).Scaled(w).Store(blk->qs[i][v]);
+  }
+  T s[16];
+  acc_s.Store(s);
+  Row<T, 8>::Load(s).Store(blk->str[v]);
+  blk->s22[v] = s[8];
+  if (any_weight == 0) {
+    int first = 0;
+    while (first < K && !(ji[first] < nj)) ++first;
+    if (first == K) {
+      SetIdentityRigid(blk, v);
+      if constexpr (kMethod == kCor) {
+        for (int c = 0; c < kL; ++c) blk->lin[v][c] = T(0);
+        blk->lin[v][0] = blk->lin[v][5] = blk->lin[v][10] = T(1);
+      }
+      return;
+    }
+    Row<T, 8>::Load(pal + static_cast<size_t>(ji[first]) * kR + kQ).Store(blk->qs[first][v]);
+    blk->wv[first][v] = T(1);
+  }
+}
+
+// A lane's blended real (x y z w) and dual (dx dy dz dw) parts.
+template <typename T>
+struct Qd {
+  T x, y, z, w, dx, dy, dz, dw;
+};
+
+// Lane v's pivot (first influence of largest weight: strict > keeps the first), then Σ ± w_i q_i with −
+// where q_i · q_pivot < 0 (the weighted parts have the same signs), and, where the blend's real part is
+// (near) zero, the pivot's own parts, as dqs.h and cor.h do.
+template <typename T, int K>
+RIGSOLVE_KERNEL_INLINE Qd<T> AlignRigid(const Block<T, K>* __restrict blk, int v) {
+  // Each staged value is read once, into q (the vectoriser groups one read per value cleanly).
+  T q[K][8];
+  T w[K];
+#pragma GCC unroll 8
+  for (int i = 0; i < K; ++i) {
+    w[i] = blk->wv[i][v];
+#pragma GCC unroll 8
+    for (int c = 0; c < 8; ++c) q[i][c] = blk->qs[i][v][c];
+  }
+  T wb = w[0];
+  T p[8];
+#pragma GCC unroll 8
+  for (int c = 0; c < 8; ++c) p[c] = q[0][c];
+#pragma GCC unroll 8
+  for (int i = 1; i < K; ++i) {
+    const bool better = w[i] > wb;
+    wb = better ? w[i] : wb;
+#pragma GCC unroll 8
+    for (int c = 0; c < 8; ++c) p[c] = better ? q[i][c] : p[c];
+  }
+  T a[8] = {T(0), T(0), T(0), T(0), T(0), T(0), T(0), T(0)};
+#pragma GCC unroll 8
+  for (int i = 0; i < K; ++i) {
+    const T d = p[0] * q[i][0] + p[1] * q[i][1] + p[2] * q[i][2] + p[3] * q[i][3];
+    const T sign = d < T(0) ? T(-1) : T(1);  // a vector blend here: this loop runs across lanes
+#pragma GCC unroll 8
+    for (int c = 0; c < 8; ++c) a[c] += sign * q[i][c];
+  }
+  const T n2 = a[0] * a[0] + a[1] * a[1] + a[2] * a[2] + a[3] * a[3];
+  const bool ok = n2 > T(1e-16);
+  const T u = T(1) / wb;  // wb > 0: the pivot's weight (see BlendRigid's rare branches)
+  return {ok ? a[0] : p[0] * u, ok ? a[1] : p[1] * u, ok ? a[2] : p[2] * u, ok ? a[3] : p[3] * u,
+          ok ? a[4] : p[4] * u, ok ? a[5] : p[5] * u, ok ? a[6] : p[6] * u, ok ? a[7] : p[7] * u};
+}
+
+// An affine map per lane: A row-major, b.
+template <typename T>
+struct Affine {
+  T a00, a01, a02, a10, a11, a12, a20, a21, a22, b0, b1, b2;
+};
+
+// The block's linear staging rows hold 16 values of which a method uses 12. GCC 12 vectorises reads of such rows with a scalar epilogue ("data access with gaps"), which
+// here would run a quarter to a half of each block in scalar code. Reading the unused values too, and
+// adding them where they cannot change anything (they are exact zeros: the palette's padding blended),
+// removes the gaps.
+template <typename T>
+RIGSOLVE_KERNEL_INLINE T ZeroPadding(const T* row, int first) {
+  T z = T(0);
+  for (int c = first; c < 16; ++c) z += row[c];
+  return z;
+}
+
+template <typename T>
+RIGSOLVE_KERNEL_INLINE Affine<T> FromLinearEntry(const T* m) {
+  return {m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10], m[3] + ZeroPadding(m, 12), m[7], m[11]};
+}
+
+// R(q) for a quaternion (x y z w) of squared norm 1 / inv, times the stretch S (row-major 3x3):
+// the linear part R S.
+template <typename T>
+RIGSOLVE_KERNEL_INLINE void RotationTimesStretch(T x, T y, T z, T w, T inv, const T* s, T s22, Affine<T>* a) {
+  const T t2 = T(2) * inv;
+  const T xx = x * x * t2, yy = y * y * t2, zz = z * z * t2;
+  const T xy = x * y * t2, xz = x * z * t2, yz = y * z * t2;
+  const T wx = w * x * t2, wy = w * y * t2, wz = w * z * t2;
+  const T r00 = T(1) - (yy + zz), r01 = xy - wz, r02 = xz + wy;
+  const T r10 = xy + wz, r11 = T(1) - (xx + zz), r12 = yz - wx;
+  const T r20 = xz - wy, r21 = yz + wx, r22 = T(1) - (xx + yy);
+  const T s00 = s[0], s01 = s[1], s02 = s[2], s10 = s[3], s11 = s[4], s12 = s[5], s20 = s[6], s21 = s[7];
+  a->a00 = r00 * s00 + r01 * s10 + r02 * s20;
+  a->a01 = r00 * s01 + r01 * s11 + r02 * s21;
+  a->a02 = r00 * s02 + r01 * s12 + r02 * s22;
+  a->a10 = r10 * s00 + r11 * s10 + r12 * s20;
+  a->a11 = r10 * s01 + r11 * s11 + r12 * s21;
+  a->a12 = r10 * s02 + r11 * s12 + r12 * s22;
+  a->a20 = r20 * s00 + r21 * s10 + r22 * s20;
+  a->a21 = r20 * s01 + r21 * s11 + r22 * s21;
+  a->a22 = r20 * s02 + r21 * s12 + r22 * s22;
+}
+
+// DQS: the blended real and dual parts e and stretch str -> A = R(q) S, b = 2 vec(dual conj(real)) / |real|².
+// The blend step guarantees |real|² > 1e-16 (padding lanes hold the identity).
+template <typename T>
+RIGSOLVE_KERNEL_INLINE Affine<T> FromDqsEntry(const Qd<T>& e, const T* str, T s22) {
+  const T x = e.x, y = e.y, z = e.z, w = e.w;
+  const T inv = T(1) / (x * x + y * y + z * z + w * w);
+  Affine<T> a;
+  RotationTimesStretch(x, y, z, w, inv, str, s22, &a);
+  const T dx = e.dx, dy = e.dy, dz = e.dz, dw = e.dw;
+  // vec(d conj(r)) = r.w d.v − d.w r.v − d.v × r.v
+  const T t2 = T(2) * inv;
+  a.b0 = (w * dx - dw * x - (dy * z - dz * y)) * t2;
+  a.b1 = (w * dy - dw * y - (dz * x - dx * z)) * t2;
+  a.b2 = (w * dz - dw * z - (dx * y - dy * x)) * t2;
+  return a;
+}
+
+// CoR: v' = R(q) S (v − p*) + M p*, i.e. A = R S, b = M p* − A p*.
+template <typename T>
+RIGSOLVE_KERNEL_INLINE Affine<T> FromCorEntries(const Qd<T>& e, const T* str, T s22, const T* m, T cx, T cy,
+                                                T cz) {
+  const T x = e.x, y = e.y, z = e.z, w = e.w;
+  const T inv = T(1) / (x * x + y * y + z * z + w * w);
+  Affine<T> a;
+  RotationTimesStretch(x, y, z, w, inv, str, s22, &a);
+  // The dual part is not used; 0 × it keeps its staging row free of gaps (see ZeroPadding).
+  const T mx = m[0] * cx + m[1] * cy + m[2] * cz + m[3] + ZeroPadding(m, 12) + T(0) * ((e.dx + e.dy) + (e.dz + e.dw));
+  const T my = m[4] * cx + m[5] * cy + m[6] * cz + m[7];
+  const T mz = m[8] * cx + m[9] * cy + m[10] * cz + m[11];
+  a.b0 = mx - (a.a00 * cx + a.a01 * cy + a.a02 * cz);
+  a.b1 = my - (a.a10 * cx + a.a11 * cy + a.a12 * cz);
+  a.b2 = mz - (a.a20 * cx + a.a21 * cy + a.a22 * cz);
+  return a;
+}
+
+template <typename T>
+RIGSOLVE_KERNEL_INLINE Affine<T> Mix(const Affine<T>& l, const Affine<T>& d, T alpha) {
+  const T u = T(1) - alpha;
+  return {u * l.a00 + alpha * d.a00, u * l.a01 + alpha * d.a01, u * l.a02 + alpha * d.a02,
+          u * l.a10 + alpha * d.a10, u * l.a11 + alpha * d.a11, u * l.a12 + alpha * d.a12,
+          u * l.a20 + alpha * d.a20, u * l.a21 + alpha * d.a21, u * l.a22 + alpha * d.a22,
+          u * l.b0 + alpha * d.b0,   u * l.b1 + alpha * d.b1,   u * l.b2 + alpha * d.b2};
+}
+
+template <typename T, typename B>
+RIGSOLVE_KERNEL_INLINE void StoreAffine(const Affine<T>& a, B* __restrict blk, int v) {
+  blk->aff[0][v] = a.a00; blk->aff[1][v] = a.a01; blk->aff[2][v] = a.a02;
+  blk->aff[3][v] = a.a10; blk->aff[4][v] = a.a11; blk->aff[5][v] = a.a12;
+  blk->aff[6][v] = a.a20; blk->aff[7][v] = a.a21; blk->aff[8][v] = a.a22;
+  blk->aff[9][v] = a.b0; blk->aff[10][v] = a.b1; blk->aff[11][v] = a.b2;
+}
+template <typename B>
+RIGSOLVE_KERNEL_INLINE auto LoadAffine(const B* __restrict blk, int v) {
+  using T = typename std::remove_cv<typename std::remove_reference<decltype(blk->aff[0][0])>::type>::type;
+  return Affine<T>{blk->aff[0][v], blk->aff[1][v], blk->aff[2][v], blk->aff[3][v], blk->aff[4][v], blk->aff[5][v],
+                   blk->aff[6][v], blk->aff[7][v], blk->aff[8][v], blk->aff[9][v], blk->aff[10][v], blk->aff[11][v]};
+}
+
+// Applies A|b to lane v's position, and A's cofactor to its normal (renormalised, sign-corrected where
+// det A < 0; the input normal where the cofactor image vanishes), as vertex_transform.h's ApplyNormal.
+template <typename T, bool kNormals, typename B>
+RIGSOLVE_KERNEL_INLINE void Apply(const Affine<T>& a, B* __restrict blk, int v) {
+  const T x = blk->px[v], y = blk->py[v], z = blk->pz[v];
+  blk->ox[v] = a.a00 * x + a.a01 * y + a.a02 * z + a.b0;
+  blk->oy[v] = a.a10 * x + a.a11 * y + a.a12 * z + a.b1;
+  blk->oz[v] = a.a20 * x + a.a21 * y + a.a22 * z + a.b2;
+  if constexpr (kNormals) {
+    // Columns c0, c1, c2 of A; cofactor columns c1×c2, c2×c0, c0×c1.
+    const T k00 = a.a11 * a.a22 - a.a21 * a.a12, k10 = a.a21 * a.a02 - a.a01 * a.a22,
+            k20 = a.a01 * a.a12 - a.a11 * a.a02;
+    const T k01 = a.a12 * a.a20 - a.a22 * a.a10, k11 = a.a22 * a.a00 - a.a02 * a.a20,
+            k21 = a.a02 * a.a10 - a.a12 * a.a00;
+    const T k02 = a.a10 * a.a21 - a.a20 * a.a11, k12 = a.a20 * a.a01 - a.a00 * a.a21,
+            k22 = a.a00 * a.a11 - a.a10 * a.a01;
+    const T inx = blk->nx[v], iny = blk->ny[v], inz = blk->nz[v];
+    const T mx = k00 * inx + k01 * iny + k02 * inz;
+    const T my = k10 * inx + k11 * iny + k12 * inz;
+    const T mz = k20 * inx + k21 * iny + k22 * inz;
+    const T n2 = mx * mx + my * my + mz * mz;
+    // det A = c0 · (c1 × c2); a mirroring map flips the cofactor image, as ApplyNormal corrects.
+    const T det = a.a00 * k00 + a.a10 * k10 + a.a20 * k20;
+    const bool ok = n2 > T(1e-30);
+    const T s = (det < T(0) ? T(-1) : T(1)) * Rsqrt(ok ? n2 : T(1));
+    blk->onx[v] = ok ? mx * s : inx;
+    blk->ony[v] = ok ? my * s : iny;
+    blk->onz[v] = ok ? mz * s : inz;
+  }
+}
+
+// Step 3 for one block: blended entries -> affine map -> positions and normals, vectorised across the
+// block's lanes. Its own (not inlined) function, so that the loop keeps its constant trip count: inlined
+// into Skin(), GCC 12 lost it and added epilogue and scalar copies of the loop.
+template <typename T, int kMethod, bool kNormals, int K>
+__attribute__((noinline)) void TransformBlock(Block<T, K>* __restrict blk) {
+  if constexpr (kMethod == kLbs) {
+    for (int v = 0; v < kB; ++v) Apply<T, kNormals>(FromLinearEntry(blk->lin[v]), blk, v);
+  } else {
+    // Two passes: the maps, then their application. One pass holds more values than there are vector
+    // registers (K x 8 staged parts, the stretch, positions, normals) and spills.
+    for (int v = 0; v < kB; ++v) {
+      const Qd<T> qd = AlignRigid(blk, v);
+      Affine<T> a;
+      if constexpr (kMethod == kDqs) {
+        a = FromDqsEntry(qd, blk->str[v], blk->s22[v]);
+      } else if constexpr (kMethod == kCor) {
+        a = FromCorEntries(qd, blk->str[v], blk->s22[v], blk->lin[v], blk->cx[v], blk->cy[v], blk->cz[v]);
+      } else {
+        a = Mix(FromLinearEntry(blk->lin[v]), FromDqsEntry(qd, blk->str[v], blk->s22[v]), blk->al[v]);
+      }
+      StoreAffine(a, blk, v);
+    }
+    for (int v = 0; v < kB; ++v) Apply<T, kNormals>(LoadAffine(blk, v), blk, v);
+  }
+}
+
+template <typename T, int kMethod, bool kNormals, int K>
+void Skin(const KernelArgs<T>& args) {
+  Block<T, kMethod == kLbs ? 1 : K> blk;
+  const uint32_t nj = args.num_joints;
+  for (size_t first = args.begin; first < args.end; first += kB) {
+    const int n = args.end - first < size_t(kB) ? static_cast<int>(args.end - first) : kB;
+    // 1. Load.
+    LoadVec3<T>(args.pos, args.pos_s, args.pos_c, first, n, blk.px, blk.py, blk.pz);
+    if constexpr (kNormals) LoadVec3<T>(args.nrm, args.nrm_s, args.nrm_c, first, n, blk.nx, blk.ny, blk.nz);
+    if constexpr (kMethod == kCor) LoadVec3<T>(args.cen, args.cen_s, args.cen_c, first, n, blk.cx, blk.cy, blk.cz);
+    if constexpr (kMethod == kBlend) {
+      for (int v = 0; v < n; ++v) blk.al[v] = T(*At<float>(args.alpha, first + v, args.alpha_s));
+      for (int v = n; v < kB; ++v) blk.al[v] = T(0);
+    }
+    // 2. Blend.
+    for (int v = 0; v < n; ++v) {
+      const uint16_t* ji = At<uint16_t>(args.idx, first + v, args.idx_s);
+      const float* wi = At<float>(args.wgt, first + v, args.wgt_s);
+      if constexpr (kMethod != kDqs) BlendLinear<T, K>(args.linear, nj, ji, wi, blk.lin[v]);
+      if constexpr (kMethod != kLbs) {
+        BlendRigid<T, kMethod, K>(args.rigid, nj, ji, wi, &blk, v);
+      }
+    }
+    for (int v = n; v < kB; ++v) {  // padding lanes: zero linear entries, identity rigid ones
+      SetIdentityRigid(&blk, v);
+      for (int c = 0; c < kL; ++c) blk.lin[v][c] = T(0);
+    }
+    // 3. Transform, vectorised across the block's vertices.
+    TransformBlock<T, kMethod, kNormals>(&blk);
+    // 4. Store.
+    StoreVec3<T>(args.opos, args.opos_s, args.opos_c, first, n, blk.ox, blk.oy, blk.oz);
+    if constexpr (kNormals) StoreVec3<T>(args.onrm, args.onrm_s, args.onrm_c, first, n, blk.onx, blk.ony, blk.onz);
+  }
+}
+
+template <typename T, int kMethod, bool kNormals>
+constexpr void FillK(KernelFn<T> (&row)[kKernelMaxK]) {
+  row[0] = &Skin<T, kMethod, kNormals, 1>;
+  row[1] = &Skin<T, kMethod, kNormals, 2>;
+  row[2] = &Skin<T, kMethod, kNormals, 3>;
+  row[3] = &Skin<T, kMethod, kNormals, 4>;
+  row[4] = &Skin<T, kMethod, kNormals, 5>;
+  row[5] = &Skin<T, kMethod, kNormals, 6>;
+  row[6] = &Skin<T, kMethod, kNormals, 7>;
+  row[7] = &Skin<T, kMethod, kNormals, 8>;
+}
+
+template <typename T>
+constexpr void FillMethods(KernelFn<T> (&t)[kNumKernelMethods][2][kKernelMaxK]) {
+  FillK<T, kLbs, false>(t[kLbs][0]);
+  FillK<T, kLbs, true>(t[kLbs][1]);
+  FillK<T, kDqs, false>(t[kDqs][0]);
+  FillK<T, kDqs, true>(t[kDqs][1]);
+  FillK<T, kCor, false>(t[kCor][0]);
+  FillK<T, kCor, true>(t[kCor][1]);
+  FillK<T, kBlend, false>(t[kBlend][0]);
+  FillK<T, kBlend, true>(t[kBlend][1]);
+}
+
+constexpr KernelTable MakeTable() {
+  KernelTable t{};
+  FillMethods<float>(t.f);
+  FillMethods<double>(t.d);
+  return t;
+}
+
+}  // namespace
+
+extern const KernelTable RIGSOLVE_KERNEL_TABLE;
+constexpr KernelTable RIGSOLVE_KERNEL_TABLE = MakeTable();
+
+}  // namespace rigsolve::internal

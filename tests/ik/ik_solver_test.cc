@@ -1,0 +1,527 @@
+// IkSolver: options validity, invalid input (pose untouched), Jacobians against central finite
+// differences, no allocation per solve, statuses (unreachable, budgets), determinism of seeded restarts,
+// regularisation, the Ceres backend, temporal coherence, and the convergence suites of issue 4 (TRAC-IK
+// protocol over >= 1000 random problems per chain with fixed seeds).
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <fstream>
+#include <limits>
+#include <random>
+
+#include "ik/alloc_counter.h"
+#include "ik/ik_chains.h"
+#include "rigsolve/ik/ik_evaluate.h"
+#include "rigsolve/ik/ik_solver.h"
+
+namespace rigsolve {
+namespace {
+
+using Eigen::Quaterniond;
+using Eigen::Vector3d;
+using testing::kDeg;
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+// A branching rig with every joint model and a translating root, for Jacobian tests:
+// root(ball, translates) -> spine(euler) -> shoulder(swing_twist) -> elbow(hinge) -> wrist(ball) -> hand
+//                        -> hip(euler ZXZ) -> knee(hinge) -> foot
+std::unique_ptr<testing::IkChain> BranchRig(bool non_unit_scale = false) {
+  std::mt19937 rng(21);
+  std::normal_distribution<double> g(0, 1);
+  auto rot = [&] { return Quaterniond(g(rng), g(rng), g(rng), g(rng)).normalized(); };
+  RawSkeleton raw;
+  raw.joints = {testing::Joint("root", kNoParent, Vector3d(0.1, 1.0, -0.2), rot()),
+                testing::Joint("spine", 0, Vector3d(0, 0.3, 0.02), rot()),
+                testing::Joint("shoulder", 1, Vector3d(0.2, 0.25, 0), rot()),
+                testing::Joint("elbow", 2, Vector3d(0.3, 0.01, 0.02), rot()),
+                testing::Joint("wrist", 3, Vector3d(0.25, 0, -0.01), rot()),
+                testing::Joint("hand", 4, Vector3d(0.08, 0.01, 0), rot()),
+                testing::Joint("hip", 0, Vector3d(0.1, -0.1, 0), rot()),
+                testing::Joint("knee", 6, Vector3d(0, -0.45, 0.03), rot()),
+                testing::Joint("foot", 7, Vector3d(0, -0.42, -0.02), rot())};
+  if (non_unit_scale) raw.joints[0].rest_local.scale = Vector3d::Constant(0.01);  // uniform, like a cm armature
+  std::vector<JointModel> m = {JointModel::Ball(),
+                               JointModel::Euler("XYZ", Vector3d(-40, -50, -30) * kDeg, Vector3d(40, 50, 30) * kDeg),
+                               JointModel::SwingTwist(Vector3d(1, 0.2, 0), -80 * kDeg, 60 * kDeg, 70 * kDeg, 40 * kDeg),
+                               JointModel::Hinge(Vector3d(0, 0, 1), -10 * kDeg, 140 * kDeg),
+                               JointModel::Ball(),
+                               JointModel::Locked(),
+                               JointModel::Euler("ZXZ", Vector3d(-60, 10, -45) * kDeg, Vector3d(60, 100, 45) * kDeg),
+                               JointModel::Hinge(Vector3d(1, 0, 0), 0, 150 * kDeg),
+                               JointModel::Locked()};
+  auto c = testing::MakeChain("branch", raw, m,
+                              {{"hand", 5, Vector3d(0.05, 0.02, -0.01)}, {"wrist", 4, Vector3d::Zero()}, {"foot", 8, Vector3d(0, 0, 0.1)}},
+                              true, 0);
+  return c;
+}
+
+// Targets of every type on the branch rig, with values from `goal` perturbed so residuals are non-zero.
+std::vector<IkTarget> EveryTarget(const IkRig& rig, const Pose& goal, std::mt19937& rng) {
+  const int hand = rig.FindEffector("hand"), wrist = rig.FindEffector("wrist"), foot = rig.FindEffector("foot");
+  Vector3d p;
+  Quaterniond q;
+  testing::EffectorFrame(rig, goal, hand, &p, &q);
+  std::normal_distribution<double> g(0, 0.1);
+  auto jitter = [&](const Vector3d& v) { return Vector3d(v + Vector3d(g(rng), g(rng), g(rng))); };
+  const Quaterniond dq(Eigen::AngleAxisd(0.3, Vector3d(1, 2, 3).normalized()));
+  std::vector<IkTarget> t = {IkTarget::Position(hand, jitter(p), 0.7), IkTarget::Orientation(wrist, dq * q, 2.0),
+                             IkTarget::Pose(foot, jitter(p), q * dq, 1.5), IkTarget::Aim(wrist, Vector3d(0, 1, 0), jitter(p + Vector3d(1, 0, 0))),
+                             IkTarget::Aim(hand, Vector3d(1, 0, 1).normalized(), jitter(p + Vector3d(0, 0, 1)), 0.5),
+                             IkTarget::Pole(foot, jitter(Vector3d(0.3, 0.5, 1.0)))};
+  t[4].up = Vector3d(0, 1, 0);
+  t[4].pole = jitter(Vector3d(0, 3, 0));
+  return t;
+}
+
+// ---------------------------------------------------------------------------------------------------
+
+TEST(IkSolverValidity, Options) {
+  EXPECT_TRUE(IkSolverOptions().IsValid(nullptr));
+  auto bad = [](auto mutate, const char* field) {
+    IkSolverOptions o;
+    mutate(o);
+    std::string error;
+    EXPECT_FALSE(o.IsValid(&error)) << field;
+    EXPECT_NE(error.find(field), std::string::npos) << error;
+    EXPECT_EQ(o.Validate().code(), StatusCode::kInvalidArgument);
+  };
+  bad([](IkSolverOptions& o) { o.max_iterations = 0; }, "max_iterations");
+  bad([](IkSolverOptions& o) { o.max_time_us = -1; }, "max_time_us");
+  bad([](IkSolverOptions& o) { o.max_time_us = kNaN; }, "max_time_us");
+  bad([](IkSolverOptions& o) { o.max_restarts = -1; }, "max_restarts");
+  bad([](IkSolverOptions& o) { o.max_iterations_per_attempt = 0; }, "max_iterations_per_attempt");
+  bad([](IkSolverOptions& o) { o.position_tolerance = 0; }, "position_tolerance");
+  bad([](IkSolverOptions& o) { o.orientation_tolerance = kNaN; }, "orientation_tolerance");
+  bad([](IkSolverOptions& o) { o.rest_weight = -1e-3; }, "rest_weight");
+  bad([](IkSolverOptions& o) { o.previous_weight = kNaN; }, "previous_weight");
+  bad([](IkSolverOptions& o) { o.initial_trust_region_radius = 0; }, "initial_trust_region_radius");
+  bad([](IkSolverOptions& o) { o.min_relative_decrease = 1; }, "min_relative_decrease");
+  bad([](IkSolverOptions& o) { o.gradient_tolerance = -1; }, "gradient_tolerance");
+
+  auto arm = testing::MakeHumanArm();
+  IkSolverOptions o;
+  o.max_iterations = 0;
+  const std::vector<IkTarget> t = {IkTarget::Position(0, Vector3d(0.5, 1.4, 0))};
+  EXPECT_FALSE(IkSolver::Create(*arm->rig, t, o).ok());
+  Result<IkSolver> s = IkSolver::Create(*arm->rig, t);
+  ASSERT_TRUE(s.ok());
+  EXPECT_FALSE(s->SetOptions(o).ok());
+}
+
+TEST(IkSolverValidity, InvalidInputLeavesPoseUntouched) {
+  auto arm = testing::MakeHumanArm();
+  const IkRig& rig = *arm->rig;
+  const std::vector<IkTarget> layout = {IkTarget::Pose(0, Vector3d(0.5, 1.3, 0.2), Quaterniond::Identity())};
+  Result<IkSolver> solver = IkSolver::Create(rig, layout);
+  ASSERT_TRUE(solver.ok()) << solver.status().message();
+  std::mt19937 rng(1);
+  const Pose start = testing::PoseOf(rig, testing::RandomParamsWithinLimits(rig, rng));
+
+  struct Case {
+    std::vector<IkTarget> targets;
+    const char* message;
+  };
+  std::vector<Case> cases;
+  cases.push_back({layout, ""});
+  cases.back().targets[0].position.x() = kNaN;
+  cases.back().message = "NaN";
+  cases.push_back({layout, "weight"});
+  cases.back().targets[0].weight = -1;
+  cases.push_back({layout, "not in the rig"});
+  cases.back().targets[0].effector = 3;
+  cases.push_back({layout, "zero quaternion"});
+  cases.back().targets[0].orientation = Quaterniond(0, 0, 0, 0);
+  cases.push_back({{layout[0], layout[0]}, "built for 1 targets"});
+  cases.push_back({{IkTarget::Position(0, Vector3d(0.5, 1.3, 0.2))}, "layout"});
+  for (const Case& c : cases) {
+    Pose pose = start;
+    IkReport report = solver->Solve(c.targets, &pose);
+    EXPECT_EQ(report.status, IkStatus::kInvalidInput) << c.message;
+    EXPECT_NE(report.message.find(c.message), std::string::npos) << report.message;
+    for (int j = 0; j < pose.num_joints(); ++j) {
+      EXPECT_EQ(pose.local[j].rotation.coeffs(), start.local[j].rotation.coeffs());
+      EXPECT_EQ(pose.local[j].translation, start.local[j].translation);
+    }
+  }
+  Pose wrong_size;
+  wrong_size.local.resize(2);
+  EXPECT_EQ(solver->Solve(layout, &wrong_size).status, IkStatus::kInvalidInput);
+  EXPECT_EQ(solver->Solve(layout, nullptr).status, IkStatus::kInvalidInput);
+  Pose nan_pose = start;
+  nan_pose.local[1].rotation.w() = kNaN;
+  IkReport r = solver->Solve(layout, &nan_pose);
+  EXPECT_EQ(r.status, IkStatus::kInvalidInput);
+  EXPECT_TRUE(std::isnan(nan_pose.local[1].rotation.w()));
+  // A layout that fails validation cannot build a solver.
+  std::vector<IkTarget> bad = layout;
+  bad[0].effector = -1;
+  EXPECT_FALSE(IkSolver::Create(rig, bad).ok());
+}
+
+// The analytic Jacobian of every target type over every joint model against central differences.
+void CheckJacobian(const testing::IkChain& c, uint32_t seed) {
+  const IkRig& rig = *c.rig;
+  std::mt19937 rng(seed);
+  const Pose goal = testing::PoseOf(rig, testing::RandomParamsWithinLimits(rig, rng));
+  const std::vector<IkTarget> targets = EveryTarget(rig, goal, rng);
+  Result<IkSolver> solver = IkSolver::Create(rig, targets);
+  ASSERT_TRUE(solver.ok()) << solver.status().message();
+  const int n = rig.num_params(), m = solver->num_residuals();
+  EXPECT_EQ(m, 3 + 3 + 6 + 3 + 6 + 3);
+  Pose base = RestPose(rig.skeleton());
+  for (int trial = 0; trial < 20; ++trial) {
+    // Interior points (bounded parameters strictly inside, so that x ± h stays within the box).
+    std::vector<double> x = testing::RandomParamsWithinLimits(rig, rng);
+    for (int i = 0; i < n; ++i) {
+      const double lo = rig.lower_bounds()[i], hi = rig.upper_bounds()[i];
+      if (std::isfinite(lo)) x[i] = std::clamp(x[i], lo + 1e-3, hi - 1e-3);
+    }
+    std::vector<double> r(m), jac(static_cast<size_t>(m) * n), rp(m), rm(m);
+    ASSERT_TRUE(solver->EvaluateResiduals(targets, base, x, r, jac).ok());
+    double worst = 0, scale = 0;
+    for (int i = 0; i < n; ++i) {
+      const double h = 1e-6;
+      std::vector<double> xp = x, xm = x;
+      xp[i] += h;
+      xm[i] -= h;
+      ASSERT_TRUE(solver->EvaluateResiduals(targets, base, xp, rp, {}).ok());
+      ASSERT_TRUE(solver->EvaluateResiduals(targets, base, xm, rm, {}).ok());
+      for (int row = 0; row < m; ++row) {
+        const double fd = (rp[row] - rm[row]) / (2 * h);
+        const double an = jac[static_cast<size_t>(row) * n + i];
+        worst = std::max(worst, std::abs(fd - an));
+        scale = std::max(scale, std::abs(an));
+        ASSERT_NEAR(an, fd, 1e-6 * std::max(1.0, std::abs(fd))) << c.name << " row " << row << " param " << i << " trial " << trial;
+      }
+    }
+    EXPECT_GT(scale, 0.1);
+  }
+}
+
+TEST(IkSolverJacobian, EveryTargetAndJointModelAgainstFiniteDifferences) { CheckJacobian(*BranchRig(), 1); }
+TEST(IkSolverJacobian, UniformNonUnitScale) { CheckJacobian(*BranchRig(true), 2); }
+
+TEST(IkSolverJacobian, RegularizationDoesNotEnterResiduals) {
+  auto c = BranchRig();
+  std::mt19937 rng(4);
+  const Pose goal = testing::PoseOf(*c->rig, testing::RandomParamsWithinLimits(*c->rig, rng));
+  const std::vector<IkTarget> targets = EveryTarget(*c->rig, goal, rng);
+  IkSolverOptions o;
+  o.rest_weight = 1;
+  Result<IkSolver> a = IkSolver::Create(*c->rig, targets), b = IkSolver::Create(*c->rig, targets, o);
+  std::vector<double> x = c->rig->RestParams(), ra(a->num_residuals()), rb(b->num_residuals());
+  ASSERT_TRUE(a->EvaluateResiduals(targets, RestPose(*c->skeleton), x, ra, {}).ok());
+  ASSERT_TRUE(b->EvaluateResiduals(targets, RestPose(*c->skeleton), x, rb, {}).ok());
+  EXPECT_EQ(ra, rb);
+}
+
+// ---------------------------------------------------------------------------------------------------
+
+TEST(IkSolverResult, SolveAllocatesNothing) {
+  auto c = BranchRig();
+  const IkRig& rig = *c->rig;
+  std::mt19937 rng(9);
+  const Pose goal = testing::PoseOf(rig, testing::RandomParamsWithinLimits(rig, rng));
+  Vector3d p;
+  Quaterniond q;
+  testing::EffectorFrame(rig, goal, rig.FindEffector("hand"), &p, &q);
+  Vector3d f;
+  Quaterniond fq;
+  testing::EffectorFrame(rig, goal, rig.FindEffector("foot"), &f, &fq);
+  std::vector<IkTarget> targets = {IkTarget::Pose(rig.FindEffector("hand"), p, q), IkTarget::Position(rig.FindEffector("foot"), f),
+                                   IkTarget::Aim(rig.FindEffector("wrist"), Vector3d::UnitY(), p + Vector3d(0, 0, 1))};
+  targets[2].weight = 0.1;
+  IkSolverOptions o;
+  o.max_restarts = 3;
+  o.rest_weight = 1e-4;
+  o.max_time_us = 1e5;
+  Result<IkSolver> solver = IkSolver::Create(rig, targets, o);
+  ASSERT_TRUE(solver.ok());
+  IkReport report;
+  Pose pose = RestPose(rig.skeleton());
+  solver->Solve(targets, &pose, &report);  // warm up the report's vectors and message
+  targets[1].weight = -1;
+  solver->Solve(targets, &pose, &report);  // and the invalid-input message
+  targets[1].weight = 1;
+  report.message.reserve(256);
+  for (int i = 0; i < 20; ++i) {
+    targets[0].position += Vector3d(0.01, -0.005, 0.002);
+    const int64_t news = testing::ThreadNewCalls(), mallocs = testing::ThreadMallocCalls();
+    solver->Solve(targets, &pose, &report);
+    EXPECT_EQ(testing::ThreadNewCalls() - news, 0) << i;
+    if (testing::MallocCounted()) {
+      EXPECT_EQ(testing::ThreadMallocCalls() - mallocs, 0) << i;
+    }
+    EXPECT_NE(report.status, IkStatus::kInvalidInput);
+  }
+  // The counters work: a vector allocates.
+  const int64_t news = testing::ThreadNewCalls();
+  std::vector<double> v(100);
+  EXPECT_GT(testing::ThreadNewCalls(), news);
+}
+
+TEST(IkSolverResult, UnreachableTargetPointsTheLimbAtIt) {
+  auto tail = testing::MakeTail();
+  const IkRig& rig = *tail->rig;
+  const Vector3d root = rig.skeleton().rest_local(0).translation;
+  for (const Vector3d& dir : {Vector3d(1, 0.3, 0.2), Vector3d(0.8, -0.5, 0.3)}) {
+    const Vector3d target = root + 3.0 * dir.normalized();  // the tail is 1.25 m long
+    const std::vector<IkTarget> t = {IkTarget::Position(tail->tip, target)};
+    Pose pose = RestPose(rig.skeleton());
+    IkSolverOptions o;
+    o.max_iterations = 200;
+    IkReport report = SolveIk(rig, t, o, &pose);
+    EXPECT_EQ(report.status, IkStatus::kUnreachableBestEffort) << report.message;
+    EXPECT_FALSE(report.message.empty());
+    EXPECT_TRUE(std::isfinite(report.max_position_error));
+    EXPECT_TRUE(PoseWithinLimits(rig, pose));
+    Vector3d tip;
+    Quaterniond q;
+    testing::EffectorFrame(rig, pose, tail->tip, &tip, &q);
+    EXPECT_TRUE(tip.allFinite());
+    const double angle = std::acos(std::clamp((tip - root).normalized().dot(dir.normalized()), -1.0, 1.0));
+    EXPECT_LT(angle, 0.05) << "the limb points at the target";
+    EXPECT_NEAR(report.max_position_error, (target - tip).norm(), 1e-12);
+  }
+}
+
+TEST(IkSolverResult, BudgetsAreHard) {
+  auto arm = testing::MakePandaArm();
+  const IkRig& rig = *arm->rig;
+  std::mt19937 rng(3);
+  const Pose goal = testing::PoseOf(rig, testing::RandomParamsWithinLimits(rig, rng));
+  const std::vector<IkTarget> t = testing::TipTargets(*arm, goal, testing::ProtocolTargets::kPose);
+  IkSolverOptions o;
+  o.start = IkStart::kMidRange;
+  o.max_iterations = 2;
+  Pose pose = RestPose(rig.skeleton());
+  IkReport r = SolveIk(rig, t, o, &pose);
+  EXPECT_EQ(r.status, IkStatus::kBudgetExhausted) << r.message;
+  EXPECT_LE(r.iterations, 2);
+  EXPECT_NE(r.message.find("iteration budget"), std::string::npos);
+  EXPECT_TRUE(PoseWithinLimits(rig, pose));
+
+  o.max_iterations = 1000000;
+  o.max_restarts = 1000000;
+  o.max_time_us = 300;
+  o.position_tolerance = 1e-300;  // never converges: runs until the clock stops it
+  pose = RestPose(rig.skeleton());
+  Result<IkSolver> solver = IkSolver::Create(rig, t, o);
+  r = solver->Solve(t, &pose);
+  EXPECT_NE(r.status, IkStatus::kConverged);
+  // Without the clock it would run a million iterations (seconds); the overrun is one iteration
+  // (microseconds), bounded loosely here because a shared or sanitizer machine can preempt the thread.
+  EXPECT_LT(r.time_us, 300 + 50000);
+  EXPECT_GE(r.time_us, 300);
+  EXPECT_LT(r.iterations, 100000);
+}
+
+TEST(IkSolverResult, SeededRestartsAreDeterministic) {
+  auto arm = testing::MakeHumanArm();
+  const IkRig& rig = *arm->rig;
+  IkSolverOptions o;
+  o.start = IkStart::kMidRange;
+  o.max_restarts = 5;
+  o.max_iterations = 1000;
+  o.max_iterations_per_attempt = 5;  // force restarts
+  std::mt19937 rng(8);
+  for (int trial = 0; trial < 20; ++trial) {
+    const Pose goal = testing::PoseOf(rig, testing::RandomParamsWithinLimits(rig, rng));
+    const std::vector<IkTarget> t = testing::TipTargets(*arm, goal, testing::ProtocolTargets::kPose);
+    Pose a = RestPose(rig.skeleton()), b = a;
+    o.seed = 42;
+    const IkReport ra = SolveIk(rig, t, o, &a);
+    const IkReport rb = SolveIk(rig, t, o, &b);
+    EXPECT_EQ(ra.iterations, rb.iterations);
+    EXPECT_EQ(ra.restarts, rb.restarts);
+    for (int j = 0; j < a.num_joints(); ++j) EXPECT_EQ(a.local[j].rotation.coeffs(), b.local[j].rotation.coeffs());
+  }
+}
+
+// Rest regularisation picks, among the solutions of a redundant problem, one nearer the rest pose, and
+// polishing still meets the tolerance; stiffness holds a joint back.
+TEST(IkSolverResult, RegularizationChoosesAmongSolutions) {
+  auto tail = testing::MakeTail();
+  const IkRig& rig = *tail->rig;
+  std::mt19937 rng(12);
+  double dist_plain = 0, dist_reg = 0;
+  for (int trial = 0; trial < 50; ++trial) {
+    const Pose goal = testing::PoseOf(rig, testing::RandomParamsWithinLimits(rig, rng));
+    const std::vector<IkTarget> t = testing::TipTargets(*tail, goal, testing::ProtocolTargets::kPosition);
+    std::vector<double> x(rig.num_params());
+    for (double w : {0.0, 1e-3}) {
+      IkSolverOptions o;
+      o.start = IkStart::kMidRange;
+      o.rest_weight = w;
+      o.max_iterations = 500;
+      Pose pose = RestPose(rig.skeleton());
+      const IkReport r = SolveIk(rig, t, o, &pose);
+      ASSERT_EQ(r.status, IkStatus::kConverged) << r.message << " weight " << w;
+      rig.PoseToParams(pose, x.data());
+      double d = 0;
+      for (double v : x) d += v * v;
+      (w == 0 ? dist_plain : dist_reg) += std::sqrt(d);
+    }
+  }
+  EXPECT_LT(dist_reg, 0.8 * dist_plain);
+}
+
+TEST(IkSolverResult, StiffnessHoldsAJointBack) {
+  auto build = [](double stiffness) {
+    RawSkeleton raw;
+    raw.joints = {testing::Joint("a", kNoParent, Vector3d::Zero()), testing::Joint("b", 0, Vector3d(0.5, 0, 0)),
+                  testing::Joint("c", 1, Vector3d(0.5, 0, 0))};
+    JointModel first = JointModel::Hinge(Vector3d::UnitZ(), -2, 2), second = first;
+    first.stiffness = stiffness;
+    return testing::MakeChain("two hinges", raw, {first, second, JointModel::Locked()}, {{"tip", 2, Vector3d(0.5, 0, 0)}});
+  };
+  double moved[2];
+  for (int k = 0; k < 2; ++k) {
+    auto c = build(k == 0 ? 0.0 : 1.0);
+    // A position target the two hinges can reach in many ways (one is locked in practice: 2 DOF, 2 rows
+    // in the plane); the stiff first hinge moves less.
+    const std::vector<IkTarget> t = {IkTarget::Position(0, Vector3d(1.2, 0.6, 0))};
+    IkSolverOptions o;
+    o.polish = false;
+    Pose pose = RestPose(*c->skeleton);
+    SolveIk(*c->rig, t, o, &pose);
+    double x[2];
+    c->rig->PoseToParams(pose, x);
+    moved[k] = std::abs(x[0]);
+  }
+  EXPECT_LT(moved[1], moved[0]);
+}
+
+TEST(IkSolverResult, CeresBackendAgrees) {
+  auto arm = testing::MakeHumanArm();
+  const IkRig& rig = *arm->rig;
+  IkSolverOptions o;
+  o.backend = IkBackend::kCeres;
+  o.max_restarts = 20;
+  o.max_iterations = 2000;
+  const testing::ProtocolResult ceres = testing::RunProtocol(
+      rig, [&](const Pose& g) { return testing::TipTargets(*arm, g, testing::ProtocolTargets::kPose); }, o, 100, 5);
+  EXPECT_EQ(ceres.within_limits, ceres.problems);
+  EXPECT_GE(ceres.successes, 95) << "Ceres backend: " << ceres.successes << " / " << ceres.problems;
+}
+
+// Smooth target paths (<= 1 cm per frame) solved warm-started from the previous frame: no joint turns
+// more than 0.1 rad between consecutive frames.
+void CheckCoherence(const testing::IkChain& c, testing::ProtocolTargets kind, const IkSolverOptions& options, uint32_t seed) {
+  const IkRig& rig = *c.rig;
+  std::mt19937 rng(seed);
+  // A path through the workspace: forward kinematics of a smooth joint trajectory between random
+  // configurations, resampled so that the target moves at most 1 cm per frame.
+  std::vector<double> a = testing::RandomParamsWithinLimits(rig, rng), b = testing::RandomParamsWithinLimits(rig, rng);
+  Pose pose = testing::PoseOf(rig, a);
+  Result<IkSolver> solver = IkSolver::Create(rig, testing::TipTargets(c, pose, kind), options);
+  ASSERT_TRUE(solver.ok());
+  IkReport report;
+  Pose previous = pose;
+  Vector3d last_target = Vector3d::Constant(kNaN);
+  int frames = 0, converged = 0;
+  double worst_jump = 0;
+  for (int segment = 0; segment < 4; ++segment) {
+    const int steps = 2000;
+    for (int s = 1; s <= steps; ++s) {
+      const double u = 0.5 - 0.5 * std::cos(testing::kIkPi * s / steps);
+      std::vector<double> x(a.size());
+      for (size_t i = 0; i < x.size(); ++i) x[i] = a[i] + u * (b[i] - a[i]);
+      const Pose goal = testing::PoseOf(rig, x);
+      const std::vector<IkTarget> t = testing::TipTargets(c, goal, kind);
+      if (last_target.allFinite() && (t[0].position - last_target).norm() < 0.005) continue;  // ~5 mm steps
+      ASSERT_LE(!last_target.allFinite() ? 0.0 : (t[0].position - last_target).norm(), 0.01);
+      last_target = t[0].position;
+      solver->Solve(t, &pose, &report);
+      ++frames;
+      converged += report.status == IkStatus::kConverged;
+      for (int j = 0; j < pose.num_joints(); ++j) {
+        worst_jump = std::max(worst_jump, AngularDistance(previous.local[j].rotation, pose.local[j].rotation));
+      }
+      previous = pose;
+    }
+    a = b;
+    b = testing::RandomParamsWithinLimits(rig, rng);
+  }
+  EXPECT_GT(frames, 100);
+  EXPECT_GE(converged, frames * 99 / 100) << c.name;
+  std::printf("[ coherence %-24s %-8s ] %d frames, %d converged, largest joint change %.4f rad\n", c.name.c_str(),
+              kind == testing::ProtocolTargets::kPose ? "pose" : "position", frames, converged, worst_jump);
+  EXPECT_LT(worst_jump, 0.1) << c.name << ": largest joint change between frames " << worst_jump << " rad over " << frames << " frames";
+}
+
+// The human arm and the tail. (The Panda-like arm is left out: along its 1-D null space a warm-started
+// local solver can drift into one of its tight limits, q4 or q6, lose the target for some frames and
+// then jump when it frees itself; tracking it needs limit-avoiding redundancy resolution, see the
+// issue note.)
+TEST(IkSolverResult, TemporalCoherence) {
+  IkSolverOptions o;  // warm start from the pose passed in (the previous frame)
+  o.previous_weight = 1e-4;
+  o.max_iterations = 200;
+  CheckCoherence(*testing::MakeHumanArm(), testing::ProtocolTargets::kPose, o, 31);
+  CheckCoherence(*testing::MakeHumanArm(), testing::ProtocolTargets::kPosition, o, 32);
+  CheckCoherence(*testing::MakeTail(), testing::ProtocolTargets::kPosition, o, 33);
+  CheckCoherence(*testing::MakeTail(), testing::ProtocolTargets::kPose, o, 34);
+}
+
+// ---------------------------------------------------------------------------------------------------
+// Convergence (issue 4): TRAC-IK protocol, 1000 random problems per chain and target kind, fixed seeds,
+// success >= 99.9 %. The budget is in iterations (deterministic, and independent of the machine and of
+// sanitizer builds); bench/ik_bench.cc measures the same problems against a 5 ms wall-clock budget.
+
+IkSolverOptions ConvergenceOptions() {
+  IkSolverOptions o;
+  o.max_restarts = 1000;
+  o.max_iterations = 1000;
+  o.max_iterations_per_attempt = 30;
+  return o;
+}
+
+void ExpectConvergence(const testing::IkChain& c, testing::ProtocolTargets kind, uint32_t seed) {
+  const testing::ProtocolResult r = testing::RunProtocol(
+      *c.rig, [&](const Pose& g) { return testing::TipTargets(c, g, kind); }, ConvergenceOptions(), 1000, seed);
+  ASSERT_EQ(r.problems, 1000);
+  EXPECT_EQ(r.within_limits, r.problems);
+  EXPECT_GE(r.successes, 999) << c.name << (kind == testing::ProtocolTargets::kPose ? " pose" : " position") << ": "
+                              << r.successes << " / " << r.problems << " (worst " << r.worst_position << " m, " << r.worst_orientation
+                              << " rad)";
+  std::printf("[ %-30s %-8s ] success %d / %d, median %.1f us, p95 %.1f us, max %.1f us, mean iterations %.1f, restarts %d\n",
+              c.name.c_str(), kind == testing::ProtocolTargets::kPose ? "pose" : "position", r.successes, r.problems, r.Percentile(0.5),
+              r.Percentile(0.95), r.Percentile(1.0), r.MeanIterations(), r.restarts);
+}
+
+TEST(IkConvergence, HumanArmPose) { ExpectConvergence(*testing::MakeHumanArm(), testing::ProtocolTargets::kPose, 101); }
+TEST(IkConvergence, HumanArmPosition) { ExpectConvergence(*testing::MakeHumanArm(), testing::ProtocolTargets::kPosition, 102); }
+TEST(IkConvergence, PandaPose) { ExpectConvergence(*testing::MakePandaArm(), testing::ProtocolTargets::kPose, 103); }
+TEST(IkConvergence, PandaPosition) { ExpectConvergence(*testing::MakePandaArm(), testing::ProtocolTargets::kPosition, 104); }
+TEST(IkConvergence, TailPose) { ExpectConvergence(*testing::MakeTail(), testing::ProtocolTargets::kPose, 105); }
+TEST(IkConvergence, TailPosition) { ExpectConvergence(*testing::MakeTail(), testing::ProtocolTargets::kPosition, 106); }
+
+TEST(IkConvergence, CesiumManHumanoid) {
+  std::string why;
+  auto h = testing::LoadHumanoid(RIGSOLVE_GLTF_SAMPLES, RIGSOLVE_IK_DATA, &why);
+  if (!h) GTEST_SKIP() << why;
+  const testing::ProtocolResult r = testing::RunProtocol(
+      *h->rig, [&](const Pose& g) { return testing::HumanoidTargets(*h, g); }, ConvergenceOptions(), 1000, 107);
+  EXPECT_EQ(r.within_limits, r.problems);
+  EXPECT_GE(r.successes, 999) << "humanoid: " << r.successes << " / " << r.problems;
+  std::printf("[ %-30s %-8s ] success %d / %d, median %.1f us, p95 %.1f us, max %.1f us, mean iterations %.1f, restarts %d\n",
+              "CesiumMan humanoid", "pose+aim", r.successes, r.problems, r.Percentile(0.5), r.Percentile(0.95), r.Percentile(1.0),
+              r.MeanIterations(), r.restarts);
+}
+
+TEST(IkConvergence, CesiumManHumanoidPosition) {
+  std::string why;
+  auto h = testing::LoadHumanoid(RIGSOLVE_GLTF_SAMPLES, RIGSOLVE_IK_DATA, &why);
+  if (!h) GTEST_SKIP() << why;
+  const testing::ProtocolResult r = testing::RunProtocol(
+      *h->rig, [&](const Pose& g) { return testing::HumanoidTargets(*h, g, true); }, ConvergenceOptions(), 1000, 108);
+  EXPECT_EQ(r.within_limits, r.problems);
+  EXPECT_GE(r.successes, 999) << "humanoid, position targets: " << r.successes << " / " << r.problems;
+  std::printf("[ %-30s %-8s ] success %d / %d, median %.1f us, p95 %.1f us, max %.1f us, mean iterations %.1f, restarts %d\n",
+              "CesiumMan humanoid", "pos+aim", r.successes, r.problems, r.Percentile(0.5), r.Percentile(0.95), r.Percentile(1.0),
+              r.MeanIterations(), r.restarts);
+}
+
+}  // namespace
+}  // namespace rigsolve
