@@ -99,7 +99,7 @@ Status WriteObj(const std::string& path, const std::vector<Points3d>& positions,
   for (size_t part = 0; part < positions.size(); ++part) {
     const auto& idx = indices[part];
     const size_t corners = idx.empty() ? static_cast<size_t>(positions[part].rows()) / 3 * 3 : idx.size();
-    for (size_t c = 0; c + 2 < corners + 0 && c + 2 < corners; c += 3) {
+    for (size_t c = 0; c + 2 < corners; c += 3) {
       auto at = [&](size_t i) { return base + (idx.empty() ? i : idx[i]); };
       std::fprintf(f, "f %zu %zu %zu\n", at(c), at(c + 1), at(c + 2));
     }

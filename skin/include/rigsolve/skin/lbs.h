@@ -38,22 +38,15 @@ Vector3<T> LbsPoint(std::span<const Affine3<T>> skinning, const uint16_t* joints
 // The blended 3x3 linear part Σ w_i A_i, whose inverse transpose maps normals.
 template <typename T, typename W>
 Matrix3<T> LbsBlendedLinear(std::span<const Affine3<T>> skinning, const uint16_t* joints, const W* weights, int k) {
-  Matrix3<T> m = Matrix3<T>::Zero();
-  for (int i = 0; i < k; ++i) {
-    if (internal::SkipInfluence(weights[i], joints[i], skinning.size())) continue;
-    m += skinning[joints[i]].linear() * T(weights[i]);
-  }
-  return m;
+  return LbsVertexTransform<T, W>(skinning, joints, weights, k).linear();
 }
 
 // A normal through the blended matrix's cofactor (the inverse transpose up to a positive factor),
-// renormalised; returns the input when the blend is degenerate. Same as ApplyNormal(LbsVertexTransform).
+// renormalised; returns the input when the blend is degenerate.
 template <typename T, typename W>
 Vector3<T> LbsNormal(std::span<const Affine3<T>> skinning, const uint16_t* joints, const W* weights, int k,
                      const Vector3<T>& rest_normal) {
-  Affine3<T> m = Affine3<T>::Identity();
-  m.linear() = LbsBlendedLinear<T, W>(skinning, joints, weights, k);
-  return ApplyNormal<T>(m, rest_normal);
+  return ApplyNormal<T>(LbsVertexTransform<T, W>(skinning, joints, weights, k), rest_normal);
 }
 
 // The whole mesh, double precision: `rest` and `out` are V x 3 (model space), weights V x k.
