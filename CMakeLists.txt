@@ -10,6 +10,7 @@ endif()
 option(RIGSOLVE_BUILD_TESTS "Build the unit tests" ${RIGSOLVE_TOP_LEVEL})
 option(RIGSOLVE_BUILD_TOOLS "Build the rigsolve command" ${RIGSOLVE_TOP_LEVEL})
 option(RIGSOLVE_BUILD_BENCH "Build the benchmarks" ${RIGSOLVE_TOP_LEVEL})
+option(RIGSOLVE_BUILD_EXAMPLES "Build the C++ examples" ${RIGSOLVE_TOP_LEVEL})
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -36,11 +37,12 @@ add_subdirectory(rig)
 add_subdirectory(skin)
 add_subdirectory(io)
 add_subdirectory(ik)
+add_subdirectory(fitting)
 
 # Umbrella target.
 add_library(rigsolve INTERFACE)
 add_library(rigsolve::rigsolve ALIAS rigsolve)
-target_link_libraries(rigsolve INTERFACE rigsolve::rig rigsolve::skin rigsolve::io rigsolve::ik)
+target_link_libraries(rigsolve INTERFACE rigsolve::rig rigsolve::skin rigsolve::io rigsolve::ik rigsolve::fitting)
 set_target_properties(rigsolve PROPERTIES EXPORT_NAME rigsolve)
 
 if(RIGSOLVE_BUILD_TOOLS)
@@ -67,6 +69,15 @@ if(RIGSOLVE_BUILD_TESTS)
 endif()
 if(RIGSOLVE_BUILD_BENCH)
   add_subdirectory(bench)
+endif()
+# After tests/: example runs use its output folder and validator fixture.
+if(RIGSOLVE_BUILD_EXAMPLES)
+  add_subdirectory(examples)
+endif()
+# libFuzzer targets (clang only; the `fuzz` preset, scripts/fuzz.sh).
+option(RIGSOLVE_BUILD_FUZZ "Build the libFuzzer targets in fuzz/ (clang)" OFF)
+if(RIGSOLVE_BUILD_FUZZ)
+  add_subdirectory(fuzz)
 endif()
 
 # Install: headers, libraries and a CMake config package for find_package(rigsolve).

@@ -19,3 +19,22 @@ endif()
 target_compile_definitions(ik_bench PRIVATE
   RIGSOLVE_GLTF_SAMPLES="${RIGSOLVE_GLTF_SAMPLES}"
   RIGSOLVE_IK_DATA="${PROJECT_SOURCE_DIR}/tests/ik/data")
+
+# KDL (liborocos-kdl-dev), optional: ik_bench also runs its ChainIkSolverPos_LMA and _NR_JL on the same
+# problems when found.
+find_package(orocos_kdl QUIET)
+if(orocos_kdl_FOUND)
+  target_link_libraries(ik_bench PRIVATE ${orocos_kdl_LIBRARIES})
+  target_include_directories(ik_bench PRIVATE ${orocos_kdl_INCLUDE_DIRS})
+  target_compile_definitions(ik_bench PRIVATE RIGSOLVE_HAVE_KDL)
+  message(STATUS "ik_bench: comparing against KDL ${orocos_kdl_VERSION}")
+else()
+  message(STATUS "ik_bench: orocos_kdl not found, KDL comparison off")
+endif()
+
+# Pose fitting (issue 5): warm-started frames on CesiumMan and a generated 50-joint character, and the
+# vertex / frame scaling curves. Shares tests/common/tree_character.h.
+add_executable(fit_bench fit_bench.cc)
+target_link_libraries(fit_bench PRIVATE rigsolve::fitting rigsolve::io benchmark::benchmark)
+target_include_directories(fit_bench PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+target_compile_definitions(fit_bench PRIVATE RIGSOLVE_GLTF_SAMPLES="${RIGSOLVE_GLTF_SAMPLES}")

@@ -10,8 +10,19 @@
 //   ik_bench [--benchmark_filter=...]     # RIGSOLVE_IK_BENCH_PROBLEMS=N (default 1000) problems per row
 //
 // Prints Google Benchmark's table (counters per row), then the Markdown table of docs/benchmarks.md.
-// KDL (liborocos-kdl-dev) is not used: it is not installed here (the KDL ratios are skipped).
+//
+// KDL. When orocos_kdl is found at configure time (liborocos-kdl-dev; RIGSOLVE_HAVE_KDL), the serial
+// chains (not the humanoid, a tree with an aim) are converted to KDL::Chain (one revolute joint per
+// hinge and per Euler axis, fixed frames folded into the segments' tips, the effector offset last) and
+// KDL's ChainIkSolverPos_LMA (pose targets with unit weights on all 6 rows, position targets with the
+// rotation rows weighted 0; eps 1e-6, at most 500 iterations) and ChainIkSolverPos_NR_JL (pose targets
+// only: its pseudo-inverse velocity solver takes the full twist; joint limits from the rig; eps 1e-6,
+// at most 1000 iterations) solve the same problems from the same mid-range start, once each (no
+// restarts, no clock). Their answers are judged exactly like ours: converted back to a Pose and measured
+// by EvaluateTargets and PoseWithinLimits. The table's last column is the ratio of medians.
 #include <benchmark/benchmark.h>
+
+#include <chrono>
 
 #include <algorithm>
 #include <cstdio>
@@ -23,6 +34,14 @@
 #include "ik/ik_chains.h"
 #include "rigsolve/ik/ccd.h"
 #include "rigsolve/ik/fabrik.h"
+
+#ifdef RIGSOLVE_HAVE_KDL
+#include <kdl/chain.hpp>
+#include <kdl/chainfksolverpos_recursive.hpp>
+#include <kdl/chainiksolverpos_lma.hpp>
+#include <kdl/chainiksolverpos_nr_jl.hpp>
+#include <kdl/chainiksolvervel_pinv.hpp>
+#endif
 
 namespace rigsolve {
 namespace {
@@ -178,6 +197,107 @@ void BenchFabrik(benchmark::State& state, const Suite* s, bool pose_targets) {
   RunRows(state, *s, pose_targets, "fabrik", [&](const std::vector<IkTarget>& t, Pose* pose, IkReport* r) { solver.Solve(t, pose, r); });
 }
 
+#ifdef RIGSOLVE_HAVE_KDL
+KDL::Frame ToKdl(const Transform<double>& t) {
+  const Eigen::Quaterniond& q = t.rotation;
+  return KDL::Frame(KDL::Rotation::Quaternion(q.x(), q.y(), q.z(), q.w()), KDL::Vector(t.translation.x(), t.translation.y(), t.translation.z()));
+}
+
+// The rig's serial chain from the root to effector 0 as a KDL::Chain whose joints are the rig's
+// parameters in order (hinges and Euler axes; locked joints fixed). False for anything else (ball and
+// swing-twist joints, a translating root, a branch).
+bool ToKdlChain(const IkRig& rig, KDL::Chain* chain) {
+  const Skeleton& s = rig.skeleton();
+  if (rig.translation_offset() >= 0) return false;
+  std::vector<int> path;
+  for (int j = rig.effector(0).joint; j != kNoParent; j = s.parent(j)) path.insert(path.begin(), j);
+  KDL::Joint joint(KDL::Joint::None);
+  KDL::Frame tip = KDL::Frame::Identity();
+  int params = 0;
+  auto rotary = [&](const Eigen::Vector3d& axis) {
+    chain->addSegment(KDL::Segment(joint, tip));
+    const Eigen::Vector3d a = axis.normalized();
+    joint = KDL::Joint(KDL::Vector::Zero(), KDL::Vector(a.x(), a.y(), a.z()), KDL::Joint::RotAxis);
+    tip = KDL::Frame::Identity();
+    ++params;
+  };
+  for (int j : path) {
+    if (s.rest_local(j).scale != Eigen::Vector3d::Ones()) return false;
+    tip = tip * ToKdl(s.rest_local(j));
+    const JointModel& m = rig.joint(j);
+    if (rig.param_offset(j) >= 0 && rig.param_offset(j) != params) return false;  // parameters off the path
+    switch (m.type) {
+      case JointType::kLocked: break;
+      case JointType::kHinge: rotary(m.axis); break;
+      case JointType::kEuler:
+        for (char c : m.euler_order) rotary(Eigen::Vector3d::Unit(c == 'X' ? 0 : c == 'Y' ? 1 : 2));
+        break;
+      default: return false;
+    }
+  }
+  const Eigen::Vector3d& o = rig.effector(0).offset;
+  chain->addSegment(KDL::Segment(joint, tip * KDL::Frame(KDL::Vector(o.x(), o.y(), o.z()))));
+  return params == rig.num_params() && static_cast<int>(chain->getNrOfJoints()) == params;
+}
+
+KDL::Frame TargetFrame(const IkTarget& t) {
+  const Eigen::Quaterniond q = t.type == IkTargetType::kPose ? t.orientation.normalized() : Eigen::Quaterniond::Identity();
+  return KDL::Frame(KDL::Rotation::Quaternion(q.x(), q.y(), q.z(), q.w()), KDL::Vector(t.position.x(), t.position.y(), t.position.z()));
+}
+
+// kind: 0 = LMA, 1 = NR_JL.
+void BenchKdl(benchmark::State& state, const Suite* s, bool pose_targets, int kind) {
+  const IkRig& rig = *s->rig;
+  KDL::Chain chain;
+  if (!ToKdlChain(rig, &chain)) {
+    state.SkipWithError("chain not convertible to KDL");
+    return;
+  }
+  const unsigned n = chain.getNrOfJoints();
+  KDL::JntArray q_min(n), q_max(n), q_init(n), q_out(n);
+  const std::vector<double> mid = rig.MidRangeParams();
+  for (unsigned i = 0; i < n; ++i) {
+    q_min(i) = rig.lower_bounds()[i];
+    q_max(i) = rig.upper_bounds()[i];
+    q_init(i) = mid[i];
+  }
+  {  // The conversion, checked: KDL's forward kinematics at the mid-range start equals ours.
+    KDL::ChainFkSolverPos_recursive check(chain);
+    KDL::Frame f;
+    check.JntToCart(q_init, f);
+    Eigen::Vector3d p;
+    Eigen::Quaterniond q;
+    testing::EffectorFrame(rig, MidRangePose(rig), 0, &p, &q);
+    double x, y, z, w;
+    f.M.GetQuaternion(x, y, z, w);
+    const double dp = (Eigen::Vector3d(f.p.x(), f.p.y(), f.p.z()) - p).norm();
+    const double dq = q.angularDistance(Eigen::Quaterniond(w, x, y, z));
+    if (dp > 1e-9 || dq > 1e-9) {
+      state.SkipWithError("KDL chain conversion disagrees with rigsolve's forward kinematics");
+      return;
+    }
+  }
+  Eigen::Matrix<double, 6, 1> weights;
+  weights << 1, 1, 1, pose_targets ? 1 : 0, pose_targets ? 1 : 0, pose_targets ? 1 : 0;
+  KDL::ChainIkSolverPos_LMA lma(chain, weights, 1e-6, 500);
+  KDL::ChainFkSolverPos_recursive fk(chain);
+  KDL::ChainIkSolverVel_pinv vel(chain);
+  KDL::ChainIkSolverPos_NR_JL nr_jl(chain, q_min, q_max, fk, vel, 1000, 1e-6);
+  std::vector<double> x(n);
+  const std::string name = kind == 0 ? "kdl ChainIkSolverPos_LMA (one attempt)" : "kdl ChainIkSolverPos_NR_JL (one attempt)";
+  RunRows(state, *s, pose_targets, name, [&](const std::vector<IkTarget>& t, Pose* pose, IkReport* r) {
+    const KDL::Frame goal = TargetFrame(t[0]);
+    const auto t0 = std::chrono::steady_clock::now();
+    const int rc = kind == 0 ? lma.CartToJnt(q_init, goal, q_out) : nr_jl.CartToJnt(q_init, goal, q_out);
+    r->time_us = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
+    r->iterations = kind == 0 ? lma.lastNrOfIter : 0;  // NR_JL does not report its iterations
+    r->status = rc >= 0 ? IkStatus::kConverged : IkStatus::kUnreachableBestEffort;
+    for (unsigned i = 0; i < n; ++i) x[i] = q_out(i);
+    rig.ParamsToPose<double>(x.data(), pose);
+  });
+}
+#endif
+
 // The per-frame use: the humanoid's targets move along a smooth path (joint-space interpolation
 // between random configurations, <= 1 cm per frame for every effector), solved warm-started from the
 // previous frame's answer.
@@ -268,12 +388,16 @@ void PrintMarkdown() {
   std::printf("|---|---|---|---|---|---|---|---|---|\n");
   for (const Row& r : g_rows) {
     const double base = ceres_median[r.chain + r.targets];
-    std::printf("| %s | %s | %s | %.1f %% (%d / %d) | %.1f | %.1f | %.1f | %.1f | %s |\n", r.chain.c_str(), r.targets.c_str(),
+    char iterations[32];
+    std::snprintf(iterations, sizeof iterations, "%.1f", r.mean_iterations);
+    std::printf("| %s | %s | %s | %.1f %% (%d / %d) | %.1f | %.1f | %.1f | %s | %s |\n", r.chain.c_str(), r.targets.c_str(),
                 r.solver.c_str(), 100.0 * r.successes / std::max(1, r.problems), r.successes, r.problems, r.median, r.p95, r.max,
-                r.mean_iterations, r.solver == "ceres (rigsolve LM)" ? "1" : (base > 0 ? std::to_string(r.median / base).substr(0, 5).c_str() : "-"));
+                r.solver.find("NR_JL") != std::string::npos ? "-" : iterations, r.solver == "ceres (rigsolve LM)" ? "1" : (base > 0 ? std::to_string(r.median / base).substr(0, 5).c_str() : "-"));
   }
   if (!g_warm.empty()) std::printf("%s\n", g_warm.c_str());
-  std::printf("\nKDL (ChainIkSolverPos_LMA, ChainIkSolverPos_NR_JL): not installed here (liborocos-kdl-dev), not compared.\n");
+#ifndef RIGSOLVE_HAVE_KDL
+  std::printf("\nKDL (ChainIkSolverPos_LMA, ChainIkSolverPos_NR_JL): orocos_kdl not found at configure time, not compared.\n");
+#endif
 }
 
 void Register() {
@@ -290,6 +414,12 @@ void Register() {
       if (!pose) {  // FABRIK solves position targets only
         benchmark::RegisterBenchmark(("protocol/fabrik/" + tag).c_str(), BenchFabrik, &s, pose)->Iterations(1)->Unit(benchmark::kMillisecond);
       }
+#ifdef RIGSOLVE_HAVE_KDL
+      benchmark::RegisterBenchmark(("protocol/kdl-lma/" + tag).c_str(), BenchKdl, &s, pose, 0)->Iterations(1)->Unit(benchmark::kMillisecond);
+      if (pose) {  // NR_JL's pseudo-inverse solves the full twist: pose targets only
+        benchmark::RegisterBenchmark(("protocol/kdl-nr-jl/" + tag).c_str(), BenchKdl, &s, pose, 1)->Iterations(1)->Unit(benchmark::kMillisecond);
+      }
+#endif
     }
   }
   if (g_humanoid) benchmark::RegisterBenchmark("warm/humanoid", BenchHumanoidWarm)->Iterations(1)->Unit(benchmark::kMillisecond);

@@ -10,9 +10,15 @@
 //   - a straightforward scalar LBS loop built without vectorisation (skinning_scalar_baseline.cc).
 // Counters: `x_scalar` = throughput / scalar loop's (same size and streams, one thread), `of_bound` =
 // throughput / bandwidth bound (same size, same thread count), `x_lbs` (DQS, CoR, blend) = / LBS's,
-// `x_dqs` (CoR) = / DQS's, `x_1thread` (2 threads) = / the same kernel on one thread. Every ratio is
+// `x_dqs` (CoR) = / DQS's, `x_1thread` (2 threads) = / the same kernel on one thread, `x_scaled` (rigid
+// palette) = / the same kernel on the scaled palette (the gain of skipping the stretch). Every ratio is
 // paired: each iteration times the kernel and then its baselines (BM_Kernel), so that the load of a
 // shared machine, which drifts over seconds, cancels. A summary table of medians is printed at the end.
+//
+// Two palettes: `scaled` (16 of the 64 joints non-uniformly scaled, so that DQS / CoR / blend carry the
+// stretch blend) and `rigid` (the same joints unscaled: every stretch is the identity and the kernels
+// skip the stretch blend). Rigid runs cover DQS, CoR and blend on one thread, their LBS and DQS
+// baselines on the same palette.
 //
 //   skinning_bench --benchmark_repetitions=5 --benchmark_min_time=0.2
 //   RIGSOLVE_SKINNING_ISA=avx2 skinning_bench  # force a kernel path (baseline, avx2, avx512)
@@ -92,7 +98,7 @@ Mesh& GetMesh(size_t n) {
   return *m;
 }
 
-std::vector<Affine3<double>> Skinning() {
+std::vector<Affine3<double>> Skinning(bool rigid) {
   std::mt19937 rng(7);
   std::uniform_real_distribution<double> u(-1, 1), s(0.8, 1.2);
   std::vector<Affine3<double>> out(kJoints);
@@ -100,20 +106,26 @@ std::vector<Affine3<double>> Skinning() {
     Transform<double> t;
     t.translation = Eigen::Vector3d(u(rng), u(rng), u(rng));
     t.rotation = Eigen::Quaterniond(1 + u(rng), u(rng), u(rng), u(rng)).normalized();
-    if (j % 4 == 0) t.scale = Eigen::Vector3d(s(rng), s(rng), s(rng));
+    if (j % 4 == 0) {
+      const Eigen::Vector3d scale(s(rng), s(rng), s(rng));  // drawn either way: the same motions
+      if (!rigid) t.scale = scale;
+    }
     out[j] = t.ToAffine();
   }
   return out;
 }
 
-const SkinningPaletteF& Palette() {
-  static const SkinningPaletteF palette = [] {
+const SkinningPaletteF& Palette(bool rigid) {
+  auto make = [](bool r) {
     SkinningPaletteF p(kJoints);
-    if (!p.Update(Skinning()).ok()) std::abort();
+    if (!p.Update(Skinning(r)).ok()) std::abort();
     return p;
-  }();
-  return palette;
+  };
+  static const SkinningPaletteF scaled = make(false), unscaled = make(true);
+  return rigid ? unscaled : scaled;
 }
+
+const char* PaletteName(bool rigid) { return rigid ? "rigid" : "scaled"; }
 
 ThreadPool& Pool() {
   static ThreadPool pool(2);
@@ -133,8 +145,9 @@ double Median(const std::string& key) {
   return v[v.size() / 2];
 }
 
-std::string Key(const std::string& what, size_t n, bool normals, int threads) {
-  return what + "/" + std::to_string(n) + (normals ? "/pos+nrm" : "/pos") + "/t" + std::to_string(threads);
+std::string Key(const std::string& what, bool rigid, size_t n, bool normals, int threads) {
+  return what + "/" + PaletteName(rigid) + "/" + std::to_string(n) + (normals ? "/pos+nrm" : "/pos") + "/t" +
+         std::to_string(threads);
 }
 
 std::string Label(size_t n) {
@@ -194,12 +207,12 @@ void BM_TriadMainMemory(benchmark::State& state) {
   state.SetBytesProcessed(static_cast<int64_t>(state.iterations() * t.Bytes()));
 }
 
-SkinningJobF MakeJob(SkinningMethod method, Mesh& m, bool normals) {
+SkinningJobF MakeJob(SkinningMethod method, bool rigid, Mesh& m, bool normals) {
   const size_t n = m.n;
   SkinningJobF job;
   job.method = method;
   job.influences = kInfluences;
-  job.palette = &Palette();
+  job.palette = &Palette(rigid);
   job.begin = 0;
   job.end = n;
   job.in_positions = Vec3Stream<const float>::Packed(m.pos.data(), n);
@@ -221,14 +234,17 @@ SkinningJobF MakeJob(SkinningMethod method, Mesh& m, bool normals) {
 // of the baseline's times over the kernel's: paired this way they survive the load that other builds
 // put on a shared machine, which drifts over seconds and skews separately run benchmarks.
 // items_per_second is the kernel's own rate (manual time).
-void BM_Kernel(benchmark::State& state, SkinningMethod method, size_t n, bool normals, int threads) {
+void BM_Kernel(benchmark::State& state, SkinningMethod method, bool rigid, size_t n, bool normals, int threads) {
   Mesh& m = GetMesh(n);
   Triad& triad = GetTriad(n * BytesPerVertex(normals));
   std::vector<float> pal(12 * kJoints);
-  for (int j = 0; j < kJoints; ++j) std::memcpy(&pal[12 * j], Palette().linear_data() + 16 * j, 12 * sizeof(float));
-  const SkinningJobF job = MakeJob(method, m, normals);
-  const SkinningJobF lbs = MakeJob(SkinningMethod::kLbs, m, normals);
-  const SkinningJobF dqs = MakeJob(SkinningMethod::kDqs, m, normals);
+  const float* linear = Palette(rigid).linear_data();
+  for (int j = 0; j < kJoints; ++j) std::memcpy(&pal[12 * j], linear + 16 * j, 12 * sizeof(float));
+  const SkinningJobF job = MakeJob(method, rigid, m, normals);
+  const SkinningJobF lbs = MakeJob(SkinningMethod::kLbs, rigid, m, normals);
+  const SkinningJobF dqs = MakeJob(SkinningMethod::kDqs, rigid, m, normals);
+  // Rigid runs: the same kernel on the scaled palette (the full stretch blend).
+  const SkinningJobF scaled = MakeJob(method, false, m, normals);
   if (!job.Validate().ok()) {
     state.SkipWithError(job.Validate().ToString().c_str());
     return;
@@ -237,7 +253,7 @@ void BM_Kernel(benchmark::State& state, SkinningMethod method, size_t n, bool no
     const Status s = t == 1 ? j.Run() : RunParallel(j, &Pool(), t);
     benchmark::DoNotOptimize(s.ok());
   };
-  double t_kernel = 0, t_scalar = 0, t_triad = 0, t_lbs = 0, t_dqs = 0, t_one = 0;
+  double t_kernel = 0, t_scalar = 0, t_triad = 0, t_lbs = 0, t_dqs = 0, t_one = 0, t_scaled = 0;
   for (auto _ : state) {
     const double tk = TimeWarm([&] { run(job, threads); });
     state.SetIterationTime(tk);
@@ -250,6 +266,7 @@ void BM_Kernel(benchmark::State& state, SkinningMethod method, size_t n, bool no
     if (method != SkinningMethod::kLbs) t_lbs += TimeWarm([&] { run(lbs, threads); });
     if (method == SkinningMethod::kCor) t_dqs += TimeWarm([&] { run(dqs, threads); });
     if (threads > 1) t_one += TimeWarm([&] { run(job, 1); });
+    if (rigid) t_scaled += TimeWarm([&] { run(scaled, threads); });
   }
   state.SetItemsProcessed(static_cast<int64_t>(state.iterations()) * static_cast<int64_t>(n));
   const double iters = static_cast<double>(state.iterations());
@@ -258,7 +275,7 @@ void BM_Kernel(benchmark::State& state, SkinningMethod method, size_t n, bool no
   const std::string name = SkinningMethodName(method);
   auto record = [&](const char* what, double value) {
     state.counters[what] = value;
-    Measured()[Key(name + ":" + what, n, normals, threads)].push_back(value);
+    Measured()[Key(name + ":" + what, rigid, n, normals, threads)].push_back(value);
   };
   record("Mverts/s", vps * 1e-6);
   record("scalar_Mverts/s", iters * static_cast<double>(n) / t_scalar * 1e-6);
@@ -268,6 +285,7 @@ void BM_Kernel(benchmark::State& state, SkinningMethod method, size_t n, bool no
   if (method != SkinningMethod::kLbs) record("x_lbs", t_lbs / t_kernel);
   if (method == SkinningMethod::kCor) record("x_dqs", t_dqs / t_kernel);
   if (threads > 1) record("x_1thread", t_one / t_kernel);
+  if (rigid) record("x_scaled", t_scaled / t_kernel);
 }
 
 void Register() {
@@ -280,9 +298,16 @@ void Register() {
         for (SkinningMethod method : kMethods) {
           benchmark::RegisterBenchmark(
               (std::string(SkinningMethodName(method)) + suffix + "/threads:" + std::to_string(t)).c_str(),
-              BM_Kernel, method, n, normals, t)
+              BM_Kernel, method, false, n, normals, t)
               ->UseManualTime();
         }
+      }
+      for (SkinningMethod method : kMethods) {
+        if (method == SkinningMethod::kLbs) continue;  // LBS does not read the rigid entries
+        benchmark::RegisterBenchmark(
+            (std::string(SkinningMethodName(method)) + "/rigid" + suffix + "/threads:1").c_str(), BM_Kernel, method,
+            true, n, normals, 1)
+            ->UseManualTime();
       }
     }
   }
@@ -298,20 +323,23 @@ std::string Cell(double v) {
 
 void PrintSummary() {
   std::printf("\nMedians over repetitions (Mverts/s; every ratio paired with its baseline in the same iterations):\n");
-  std::printf("| method | streams | vertices | threads | Mverts/s | scalar Mverts/s | x scalar | bound Mverts/s "
-              "| of bound | x LBS | x DQS | x 1 thread |\n");
-  std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+  std::printf("| method | palette | streams | vertices | threads | Mverts/s | scalar Mverts/s | x scalar "
+              "| bound Mverts/s | of bound | x LBS | x DQS | x 1 thread | x scaled |\n");
+  std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   for (bool normals : {true, false}) {
-    for (SkinningMethod method : kMethods) {
-      for (size_t n : kSizes) {
-        for (int t : {1, 2}) {
-          const std::string name = SkinningMethodName(method);
-          auto med = [&](const char* what) { return Median(Key(name + ":" + what, n, normals, t)); };
-          if (med("Mverts/s") == 0) continue;
-          std::printf("| %s | %s | %s | %d | %.0f | %.0f | %.2f | %.0f | %.2f | %s | %s | %s |\n", name.c_str(),
-                      normals ? "pos+nrm" : "pos", Label(n).c_str(), t, med("Mverts/s"), med("scalar_Mverts/s"),
-                      med("x_scalar"), med("bound_Mverts/s"), med("of_bound"), Cell(med("x_lbs")).c_str(),
-                      Cell(med("x_dqs")).c_str(), Cell(med("x_1thread")).c_str());
+    for (bool rigid : {false, true}) {
+      for (SkinningMethod method : kMethods) {
+        for (size_t n : kSizes) {
+          for (int t : {1, 2}) {
+            const std::string name = SkinningMethodName(method);
+            auto med = [&](const char* what) { return Median(Key(name + ":" + what, rigid, n, normals, t)); };
+            if (med("Mverts/s") == 0) continue;
+            std::printf("| %s | %s | %s | %s | %d | %.0f | %.0f | %.2f | %.0f | %.2f | %s | %s | %s | %s |\n",
+                        name.c_str(), PaletteName(rigid), normals ? "pos+nrm" : "pos", Label(n).c_str(), t,
+                        med("Mverts/s"), med("scalar_Mverts/s"), med("x_scalar"), med("bound_Mverts/s"),
+                        med("of_bound"), Cell(med("x_lbs")).c_str(), Cell(med("x_dqs")).c_str(),
+                        Cell(med("x_1thread")).c_str(), Cell(med("x_scaled")).c_str());
+          }
         }
       }
     }

@@ -11,8 +11,9 @@ message(STATUS "rigsolve: Python bindings for ${Python3_EXECUTABLE} (${Python3_V
 set(RIGSOLVE_PYTHON_PACKAGE_DIR ${CMAKE_CURRENT_BINARY_DIR}/rigsolve)
 
 pybind11_add_module(rigsolve_python MODULE NO_EXTRAS  # no LTO: slow links, GCC 12 false warnings
-  src/module.cc src/common.cc src/bind_rig.cc src/bind_skin.cc src/bind_io.cc)
-target_link_libraries(rigsolve_python PRIVATE rigsolve::rig rigsolve::skin rigsolve::io)
+  src/module.cc src/common.cc src/bind_rig.cc src/bind_skin.cc src/bind_io.cc src/bind_ik.cc src/bind_pose_fit.cc
+  src/bind_weight_fit.cc src/bind_decompose.cc)
+target_link_libraries(rigsolve_python PRIVATE rigsolve::rig rigsolve::skin rigsolve::io rigsolve::ik rigsolve::fitting)
 set_target_properties(rigsolve_python PROPERTIES
   OUTPUT_NAME _rigsolve
   # The generator expression keeps multi-config generators from adding a per-configuration folder.

@@ -10,6 +10,7 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   python3 python3-numpy
   pybind11-dev python3-dev python3-pytest python3-matplotlib
+  clang-14 libfuzzer-14-dev liborocos-kdl-dev
 )
 missing=()
 for p in "${packages[@]}"; do

@@ -28,7 +28,7 @@ rigsolve_add_test(skin_test
   SOURCES skin/skin_weights_test.cc skin/lbs_test.cc skin/skinning_methods_test.cc skin/weight_init_test.cc skin/volume_test.cc skin/skinning_job_test.cc
   LIBS rigsolve::skin rigsolve::io Ceres::ceres)
 rigsolve_add_test(io_test
-  SOURCES io/gltf_reader_test.cc io/gltf_writer_test.cc
+  SOURCES io/gltf_reader_test.cc io/gltf_writer_test.cc io/obj_test.cc
   LIBS rigsolve::io nlohmann_json::nlohmann_json)
 
 # Tests write .glb files into RIGSOLVE_TEST_OUTPUT; each requires the fixture `glb_output`, whose setup
@@ -54,6 +54,15 @@ if(TARGET rigsolve_cli)
     COMMAND ${RIGSOLVE_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/tools/cli_test.py
       --rigsolve $<TARGET_FILE:rigsolve_cli> --data ${RIGSOLVE_GLTF_SAMPLES} --out ${RIGSOLVE_TEST_OUTPUT}/cli)
   set_tests_properties(cli PROPERTIES FIXTURES_REQUIRED glb_output LABELS cli)
+  add_test(NAME fit_cli
+    COMMAND ${RIGSOLVE_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/tools/fit_cli_test.py
+      --rigsolve $<TARGET_FILE:rigsolve_cli> --data ${RIGSOLVE_GLTF_SAMPLES} --out ${RIGSOLVE_TEST_OUTPUT}/fit_cli)
+  set_tests_properties(fit_cli PROPERTIES SKIP_RETURN_CODE 77 FIXTURES_REQUIRED glb_output LABELS cli)
+  # rigsolve fit-pose on CesiumMan frames made by rigsolve pose (skips without CesiumMan).
+  add_test(NAME fit_pose_cli
+    COMMAND ${RIGSOLVE_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/tools/fit_pose_cli_test.py
+      --rigsolve $<TARGET_FILE:rigsolve_cli> --data ${RIGSOLVE_GLTF_SAMPLES} --out ${RIGSOLVE_TEST_OUTPUT}/fit_pose_cli)
+  set_tests_properties(fit_pose_cli PROPERTIES SKIP_RETURN_CODE 77 FIXTURES_REQUIRED glb_output LABELS cli)
 endif()
 
 # find_package(rigsolve) from the install tree, in a separate project.
@@ -92,6 +101,11 @@ if(TARGET rigsolve_python)
       --time 0.25 --out ${RIGSOLVE_TEST_OUTPUT}/python_example/posed.glb)
   set_tests_properties(python_pytest python_example_pose_character PROPERTIES
     LABELS python FIXTURES_REQUIRED glb_output)
+  add_test(NAME python_example_fit_weights
+    COMMAND ${CMAKE_COMMAND} -E env ${RIGSOLVE_PYTHON_TEST_ENV}
+      ${RIGSOLVE_PYTHON_EXECUTABLE} ${PROJECT_SOURCE_DIR}/examples/python/fit_weights.py
+      --demo ${RIGSOLVE_TEST_OUTPUT}/python_example/fit_weights --threads 1)
+  set_tests_properties(python_example_fit_weights PROPERTIES LABELS python FIXTURES_REQUIRED glb_output)
   add_test(NAME python_install_import
     COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${CMAKE_BINARY_DIR} -DWORK_DIR=${CMAKE_BINARY_DIR}/python_install_import
       -DPYTHON=${RIGSOLVE_PYTHON_EXECUTABLE} -DPYTHON_DIR=${RIGSOLVE_PYTHON_INSTALL_DIR}
@@ -106,3 +120,47 @@ if(TARGET rigsolve_cli)
       --rig ${CMAKE_CURRENT_SOURCE_DIR}/ik/data/cesium_man_rig.json --out ${RIGSOLVE_TEST_OUTPUT}/ik_cli)
   set_tests_properties(ik_cli PROPERTIES SKIP_RETURN_CODE 77 FIXTURES_REQUIRED glb_output LABELS cli)
 endif()
+
+# Fitting (issues 5 and 6): pose fit, weight fit, transform fit.
+rigsolve_add_test(fitting_test
+  SOURCES
+    fitting/pose_fit_test.cc
+    fitting/weight_fit_test.cc
+    fitting/transform_fit_test.cc
+    fitting/decompose_test.cc
+  LIBS rigsolve::fitting rigsolve::io Ceres::ceres)
+# The pose-fit tests also drive the internal problem (fitting/src/pose_fit_problem.h) directly.
+target_include_directories(fitting_test PRIVATE ${PROJECT_SOURCE_DIR}/fitting/src)
+
+# --- reliability (issue 8) block: owned by the reliability work ---
+# Bad inputs and concurrency (tests/reliability/), and the fuzzers' regression corpus replayed without
+# libFuzzer: each fuzz/<name>_fuzzer.cc with fuzz/replay_main.cc, run over fuzz/corpus/<name>/ (label
+# unit, so the ASan stage replays it too). The fuzzers themselves: the `fuzz` preset, scripts/fuzz.sh.
+rigsolve_add_test(reliability_test
+  SOURCES
+    reliability/bad_input_test.cc
+    reliability/concurrency_test.cc
+  LIBS rigsolve::ik rigsolve::io rigsolve::skin Ceres::ceres nlohmann_json::nlohmann_json)
+set(RIGSOLVE_FUZZ_TARGETS gltf ik_rig_json)
+get_target_property(rigsolve_io_sources rigsolve_io SOURCES)  # the OBJ target once io/ builds obj
+list(FILTER rigsolve_io_sources INCLUDE REGEX "obj")
+if(rigsolve_io_sources)
+  list(APPEND RIGSOLVE_FUZZ_TARGETS obj)
+endif()
+foreach(fuzzer ${RIGSOLVE_FUZZ_TARGETS})
+  add_executable(fuzz_replay_${fuzzer} ${PROJECT_SOURCE_DIR}/fuzz/${fuzzer}_fuzzer.cc ${PROJECT_SOURCE_DIR}/fuzz/replay_main.cc)
+  target_link_libraries(fuzz_replay_${fuzzer} PRIVATE rigsolve::io rigsolve::ik)
+  add_test(NAME fuzz_replay_${fuzzer} COMMAND fuzz_replay_${fuzzer} ${PROJECT_SOURCE_DIR}/fuzz/corpus/${fuzzer})
+  set_tests_properties(fuzz_replay_${fuzzer} PROPERTIES LABELS unit TIMEOUT 300)
+endforeach()
+# The `tsan` preset builds only rigsolve_tsan_tests and runs the threaded tests (label tsan).
+if(CMAKE_CXX_FLAGS MATCHES "-fsanitize=thread")
+  add_custom_target(rigsolve_tsan_tests DEPENDS skin_test reliability_test fitting_test)
+  add_test(NAME tsan_skinning_job COMMAND skin_test --gtest_filter=SkinningJob*)
+  add_test(NAME tsan_concurrency COMMAND reliability_test --gtest_filter=Concurrency*)
+  # Pose fits on their own thread pools and several fitters on several threads.
+  add_test(NAME tsan_pose_fit COMMAND fitting_test --gtest_filter=PoseFitThreads*)
+  set_tests_properties(tsan_skinning_job tsan_concurrency tsan_pose_fit PROPERTIES LABELS tsan
+    ENVIRONMENT "TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1")
+endif()
+# --- end reliability block ---

@@ -142,6 +142,8 @@ bool IkSolverOptions::IsValid(std::string* error) const {
   }
   if (!(rest_weight >= 0) || !std::isfinite(rest_weight)) return fail("rest_weight must be finite and >= 0");
   if (!(previous_weight >= 0) || !std::isfinite(previous_weight)) return fail("previous_weight must be finite and >= 0");
+  if (!(limit_avoidance_rate >= 0 && limit_avoidance_rate <= 1)) return fail("limit_avoidance_rate must be in [0, 1]");
+  if (!(limit_avoidance_margin > 0 && limit_avoidance_margin <= 1)) return fail("limit_avoidance_margin must be in (0, 1]");
   if (!(initial_trust_region_radius > 0) || !std::isfinite(initial_trust_region_radius)) {
     return fail("initial_trust_region_radius must be finite and > 0");
   }
@@ -946,6 +948,20 @@ void IkSolver::Solve(std::span<const IkTarget> targets, Pose* pose, IkReport* re
     }
   }
   for (int i = 0; i < n; ++i) s.use_regularization = s.use_regularization || s.reg_weight[i] > 0;
+  // Limit avoidance on warm starts: the previous-frame centre of a bounded parameter in the outer margin
+  // of its range moves towards the middle by up to limit_avoidance_rate of its half-range (ik_solver.h).
+  if (o.start == IkStart::kPose && o.previous_weight > 0 && o.limit_avoidance_rate > 0) {
+    const double margin = o.limit_avoidance_margin;
+    for (int i = 0; i < n; ++i) {
+      if (!std::isfinite(s.lower[i]) || !std::isfinite(s.upper[i]) || !(s.upper[i] > s.lower[i])) continue;
+      const double half = 0.5 * (s.upper[i] - s.lower[i]), mid = 0.5 * (s.upper[i] + s.lower[i]);
+      const double t = (s.prev_params[i] - mid) / half;  // -1 at the lower bound, 1 at the upper
+      const double depth = std::clamp((std::abs(t) - (1 - margin)) / margin, 0.0, 1.0);
+      if (depth <= 0) continue;
+      const double shift = std::min(o.limit_avoidance_rate * half * depth, std::abs(s.prev_params[i] - mid)) * (t > 0 ? -1 : 1);
+      s.reg_center[i] += o.previous_weight * shift / s.reg_weight[i];
+    }
+  }
 
   // The first start.
   std::vector<double>& x = s.x;

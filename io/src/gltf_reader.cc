@@ -114,19 +114,24 @@ class Reader {
     }
     *components = nc;
     *count = n;
-    out->assign(static_cast<size_t>(n) * nc, 0.0);
     const int64_t elem = static_cast<int64_t>(nc) * cs;
+    const unsigned char* base = nullptr;
+    int64_t stride = 0, offset = 0;
     if (a.bufferView >= 0) {
-      const unsigned char* base = nullptr;
-      int64_t view_length = 0, stride = 0;
+      // Extents first: a small file must not make the reader allocate for a count its data cannot hold.
+      int64_t view_length = 0;
       RIGSOLVE_RETURN_IF_ERROR(View(a.bufferView, label, &base, &view_length, &stride));
       if (stride == 0) stride = elem;
       if (stride < elem) return InvalidArgument(label + ": byteStride " + Str(stride) + " is smaller than an element");
-      const int64_t offset = static_cast<int64_t>(a.byteOffset);
-      if (n > 0 && (offset < 0 || offset + (n - 1) * stride + elem > view_length)) {
+      offset = static_cast<int64_t>(a.byteOffset);
+      // offset + (n - 1) * stride + elem <= view_length, written so that nothing can overflow.
+      if (n > 0 && (offset < 0 || offset > view_length - elem || (n - 1) > (view_length - elem - offset) / stride)) {
         return DataLoss(label + ": " + Str(n) + " elements at offset " + Str(offset) + " run past the end of buffer view " +
                         Str(a.bufferView) + " (" + Str(view_length) + " bytes)");
       }
+    }
+    out->assign(static_cast<size_t>(n) * nc, 0.0);
+    if (a.bufferView >= 0) {
       for (int64_t i = 0; i < n; ++i) {
         const unsigned char* p = base + offset + i * stride;
         for (int c = 0; c < nc; ++c) (*out)[i * nc + c] = DecodeComponent(p + c * cs, a.componentType, a.normalized);
@@ -237,20 +242,29 @@ class Reader {
         t.rotation.normalize();
       }
     }
-    // A cycle leaves every node on it with a parent: walk up from each node, bounded by the node count.
+    // A cycle leaves every node on it with a parent. Walk up from each node until a node whose root is
+    // known, marking the path, so that every node is visited once: linear time and no recursion even for
+    // a 100k-deep chain (walking to the top from every node was quadratic). Meeting a node of the
+    // current path again is a cycle.
+    constexpr int kUnvisited = -1, kOnPath = -2;
+    root_.assign(n, kUnvisited);
+    std::vector<int> path;
     for (int i = 0; i < n; ++i) {
-      int steps = 0;
-      for (int p = parent_[i]; p != kNoParent; p = parent_[p]) {
-        if (++steps > n) return InvalidArgument(NodeLabel(i) + " is on a cycle of the node hierarchy");
+      path.clear();
+      int x = i;
+      while (root_[x] == kUnvisited && parent_[x] != kNoParent) {
+        root_[x] = kOnPath;
+        path.push_back(x);
+        x = parent_[x];
       }
+      if (root_[x] == kOnPath) return InvalidArgument(NodeLabel(x) + " is on a cycle of the node hierarchy");
+      if (root_[x] == kUnvisited) root_[x] = x;  // a root
+      for (int p : path) root_[p] = root_[x];
     }
     return Status::Ok();
   }
 
-  int Root(int node) const {
-    while (parent_[node] != kNoParent) node = parent_[node];
-    return node;
-  }
+  int Root(int node) const { return root_[node]; }
 
   Status ReadSkin(int s) {
     const tinygltf::Skin& skin = m_.skins[s];
@@ -516,6 +530,7 @@ class Reader {
   const GltfReadOptions& options_;
   GltfDocument doc_;
   std::vector<int> parent_;
+  std::vector<int> root_;  // each node's root, filled by ReadHierarchy
   std::vector<Transform<double>> local_;
 };
 
@@ -557,6 +572,29 @@ std::string FirstLine(const std::string& s) {
   return line;
 }
 
+// tinygltf converts `extras` and `extensions` values recursively, so deeply nested JSON overflows the
+// stack (found with the gltf fuzz target: 20000 nested arrays). The nesting of arrays and objects outside strings is
+// bounded here, before tinygltf sees the text; real files nest a dozen levels.
+constexpr int kMaxJsonDepth = 512;
+bool JsonDepthWithin(std::span<const uint8_t> json, int limit) {
+  int depth = 0;
+  bool in_string = false, escape = false;
+  for (const uint8_t c : json) {
+    if (in_string) {
+      if (escape) escape = false;
+      else if (c == '\\') escape = true;
+      else if (c == '"') in_string = false;
+    } else if (c == '"') {
+      in_string = true;
+    } else if (c == '[' || c == '{') {
+      if (++depth > limit) return false;
+    } else if (c == ']' || c == '}') {
+      --depth;
+    }
+  }
+  return true;
+}
+
 Result<GltfDocument> Parse(std::span<const uint8_t> bytes, const std::string& base_dir, const GltfReadOptions& options) {
   if (bytes.size() > 0xffffffffu) return InvalidArgument("file is larger than 4 GiB");
   const bool binary = bytes.size() >= 4 && std::memcmp(bytes.data(), "glTF", 4) == 0;
@@ -572,10 +610,16 @@ Result<GltfDocument> Parse(std::span<const uint8_t> bytes, const std::string& ba
       return DataLoss("truncated .glb: header declares " + Str(length) + " bytes, the file has " + Str(bytes.size()));
     }
     if (uint64_t{chunk0} + 20 > length) return DataLoss("corrupt .glb: the JSON chunk runs past the declared length");
+    if (!JsonDepthWithin(bytes.subspan(20, chunk0), kMaxJsonDepth)) {
+      return InvalidArgument("not valid glTF: JSON nested deeper than " + Str(kMaxJsonDepth) + " levels");
+    }
   } else {
     size_t i = 0;
     while (i < bytes.size() && std::isspace(bytes[i])) ++i;
     if (i == bytes.size() || bytes[i] != '{') return InvalidArgument("not a glTF file: neither a .glb header nor a JSON object");
+    if (!JsonDepthWithin(bytes, kMaxJsonDepth)) {
+      return InvalidArgument("not valid glTF: JSON nested deeper than " + Str(kMaxJsonDepth) + " levels");
+    }
   }
   tinygltf::TinyGLTF loader;
   loader.SetImageLoader(&SkipImage, nullptr);

@@ -10,17 +10,10 @@
 // - per mesh, one node at the scene root (skinned mesh nodes carry no transform, as the spec requires);
 // - per animation, one sampler per written channel; identical key-time arrays share one input accessor.
 // Every double is written as float; values that overflow float are rejected like NaN/Inf.
-#include <fcntl.h>
-#include <unistd.h>
-
 #include <tiny_gltf.h>
 
 #include <algorithm>
-#include <atomic>
-#include <cerrno>
 #include <cmath>
-#include <cstring>
-#include <filesystem>
 #include <limits>
 #include <map>
 #include <sstream>
@@ -28,6 +21,7 @@
 #include <utility>
 #include <vector>
 
+#include "atomic_file.h"
 #include "rigsolve/io/gltf.h"
 
 namespace rigsolve {
@@ -293,6 +287,22 @@ Status WritePrimitive(const MeshPrimitive& p, const Skeleton* skeleton, int infl
                                             TINYGLTF_TARGET_ARRAY_BUFFER);
   }
 
+  if (p.colors.rows() != 0) {
+    if (p.colors.rows() != num_vertices) {
+      return InvalidArgument(std::to_string(p.colors.rows()) + " colours for " + std::to_string(num_vertices) + " vertices");
+    }
+    std::vector<float> colors(nv * 3);
+    for (Eigen::Index v = 0; v < num_vertices; ++v) {
+      for (int c = 0; c < 3; ++c) {
+        const double x = p.colors(v, c);
+        if (!(x >= 0 && x <= 1)) return InvalidArgument("colour of vertex " + std::to_string(v) + " is outside [0, 1]");
+        colors[static_cast<size_t>(v) * 3 + c] = static_cast<float>(x);
+      }
+    }
+    out->attributes["COLOR_0"] = buffer->Add(colors.data(), colors.size() * sizeof(float), TINYGLTF_COMPONENT_TYPE_FLOAT,
+                                             TINYGLTF_TYPE_VEC3, nv, TINYGLTF_TARGET_ARRAY_BUFFER);
+  }
+
   if (p.indices.empty()) {
     if (nv % 3 != 0) {
       return InvalidArgument("non-indexed primitive has " + std::to_string(nv) +
@@ -536,50 +546,6 @@ Status BuildModel(const GltfDocument& document, const GltfWriteOptions& options,
   return Status::Ok();
 }
 
-// Writes `bytes` to a fresh file beside `path`, then renames it over `path`: readers see the old file or
-// the whole new one, and a failure leaves neither a partial file nor the temporary behind.
-Status WriteFileAtomically(const std::string& path, const std::vector<uint8_t>& bytes) {
-  namespace fs = std::filesystem;
-  const fs::path target(path);
-  if (path.empty() || !target.has_filename()) return InvalidArgument("'" + path + "' does not name a file");
-  const fs::path dir = target.has_parent_path() ? target.parent_path() : fs::path(".");
-  static std::atomic<unsigned> counter{0};
-
-  std::string tmp;
-  int fd = -1;
-  for (int attempt = 0; attempt < 100 && fd < 0; ++attempt) {
-    // Hidden and without the .glb extension, so nothing picks up a leftover as an asset.
-    tmp = (dir / ("." + target.filename().string() + ".tmp-" + std::to_string(getpid()) + "-" +
-                  std::to_string(counter.fetch_add(1))))
-              .string();
-    fd = open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
-    if (fd < 0 && errno != EEXIST) break;
-  }
-  if (fd < 0) return IoError("cannot create a file in '" + dir.string() + "' for '" + path + "': " + std::strerror(errno));
-
-  auto fail = [&](const char* what) {
-    const std::string message = "cannot " + std::string(what) + " '" + path + "': " + std::strerror(errno);
-    if (fd >= 0) close(fd);
-    unlink(tmp.c_str());
-    return IoError(message);
-  };
-  size_t done = 0;
-  while (done < bytes.size()) {
-    const ssize_t n = write(fd, bytes.data() + done, bytes.size() - done);
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      return fail("write");
-    }
-    done += static_cast<size_t>(n);
-  }
-  if (fsync(fd) != 0) return fail("flush");
-  const int closed = close(fd);
-  fd = -1;
-  if (closed != 0) return fail("close");
-  if (rename(tmp.c_str(), path.c_str()) != 0) return fail("replace");
-  return Status::Ok();
-}
-
 }  // namespace
 
 Result<std::vector<uint8_t>> WriteGlbToMemory(const GltfDocument& document, const GltfWriteOptions& options) {
@@ -602,7 +568,8 @@ Result<std::vector<uint8_t>> WriteGlbToMemory(const GltfDocument& document, cons
 Status WriteGlb(const std::string& path, const GltfDocument& document, const GltfWriteOptions& options) {
   Result<std::vector<uint8_t>> bytes = WriteGlbToMemory(document, options);
   if (!bytes.ok()) return bytes.status().WithContext(path);
-  return WriteFileAtomically(path, *bytes);
+  return io_internal::WriteFileAtomically(
+      path, std::string_view(reinterpret_cast<const char*>(bytes->data()), bytes->size()));
 }
 
 }  // namespace rigsolve

@@ -2,10 +2,14 @@
 # Written by hand; tests/python/test_api.py checks that it names exactly what the module exports.
 #
 # Conventions: metres, radians, seconds; +Y up. Quaternions are (..., 4) arrays in x, y, z, w order.
-# Shapes in the docstrings: V vertices, F triangles, J joints, k influences per vertex, K keys.
+# Shapes in the docstrings: V vertices, F triangles (or frames), J joints, k influences per vertex, K keys,
+# P IK parameters, N targets, M markers. Solver keyword defaults are the C++ option structs' (checked
+# against rigsolve.default_options by tests/python/test_api.py).
 
 import os
-from typing import Iterable, Literal, Sequence, overload
+from typing import Any, Callable, Iterable, Literal, Mapping, Protocol, Sequence, TypedDict, overload
+
+from typing_extensions import Unpack
 
 import numpy as np
 import numpy.typing as npt
@@ -179,6 +183,16 @@ def quaternion_to_axis_angle(quaternions: npt.ArrayLike) -> _Float64:
     """(4,) or (N, 4) quaternions in x, y, z, w order to (3,) or (N, 3) rotation vectors (radians)."""
 
 # ---- skin --------------------------------------------------------------------------------------------
+
+class _SkinOptions(TypedDict, total=False):
+    """Keywords every skinning function takes: out (an array of the result's dtype and shape, written in
+    place; default None: a new array), threads (default 0: automatic), check_finite (default True),
+    reference (default False: the batch kernels; True: the double-precision reference loop)."""
+
+    out: _FloatArray | None
+    threads: int
+    check_finite: bool
+    reference: bool
 # positions / normals / centers: (V, 3) float64 or float32 (the result has the same dtype), bind-time
 # model space; joint_indices / joint_weights: (V, k); skinning: (J, 4, 4) from skinning_matrices().
 
@@ -193,11 +207,8 @@ def skin(
     normals: None = None,
     centers: npt.ArrayLike | None = None,
     blend: float | npt.ArrayLike = 0.5,
-    out: _FloatArray | None = None,
     out_normals: None = None,
-    threads: int = 0,
-    check_finite: bool = True,
-    reference: bool = False,
+    **options: Unpack[_SkinOptions],
 ) -> _FloatArray:
     """(V, 3) posed positions with method 'lbs', 'dqs', 'cor' (needs centers) or 'blend'."""
 
@@ -212,74 +223,44 @@ def skin(
     normals: npt.ArrayLike,
     centers: npt.ArrayLike | None = None,
     blend: float | npt.ArrayLike = 0.5,
-    out: _FloatArray | None = None,
     out_normals: _FloatArray | None = None,
-    threads: int = 0,
-    check_finite: bool = True,
-    reference: bool = False,
+    **options: Unpack[_SkinOptions],
 ) -> tuple[_FloatArray, _FloatArray]:
     """((V, 3) positions, (V, 3) normals)."""
 
-@overload
-def skin_lbs(
-    skinning: npt.ArrayLike,
-    positions: npt.ArrayLike,
-    joint_indices: npt.ArrayLike,
-    joint_weights: npt.ArrayLike,
-    *,
-    normals: None = None,
-    out: _FloatArray | None = None,
-    out_normals: None = None,
-    threads: int = 0,
-    check_finite: bool = True,
-    reference: bool = False,
-) -> _FloatArray:
-    """Linear blend skinning: (V, 3) posed positions in model space."""
+class _LbsOrDqs(Protocol):
+    """skin_lbs / skin_dqs: (V, 3) posed positions, or ((V, 3) positions, (V, 3) normals) with normals."""
 
-@overload
-def skin_lbs(
-    skinning: npt.ArrayLike,
-    positions: npt.ArrayLike,
-    joint_indices: npt.ArrayLike,
-    joint_weights: npt.ArrayLike,
-    *,
-    normals: npt.ArrayLike,
-    out: _FloatArray | None = None,
-    out_normals: _FloatArray | None = None,
-    threads: int = 0,
-    check_finite: bool = True,
-    reference: bool = False,
-) -> tuple[_FloatArray, _FloatArray]: ...
-@overload
-def skin_dqs(
-    skinning: npt.ArrayLike,
-    positions: npt.ArrayLike,
-    joint_indices: npt.ArrayLike,
-    joint_weights: npt.ArrayLike,
-    *,
-    normals: None = None,
-    out: _FloatArray | None = None,
-    out_normals: None = None,
-    threads: int = 0,
-    check_finite: bool = True,
-    reference: bool = False,
-) -> _FloatArray:
-    """Dual quaternion skinning (signs aligned to the largest weight, normalised): (V, 3) positions."""
+    @overload
+    def __call__(
+        self,
+        skinning: npt.ArrayLike,
+        positions: npt.ArrayLike,
+        joint_indices: npt.ArrayLike,
+        joint_weights: npt.ArrayLike,
+        *,
+        normals: None = None,
+        out_normals: None = None,
+        **options: Unpack[_SkinOptions],
+    ) -> _FloatArray: ...
+    @overload
+    def __call__(
+        self,
+        skinning: npt.ArrayLike,
+        positions: npt.ArrayLike,
+        joint_indices: npt.ArrayLike,
+        joint_weights: npt.ArrayLike,
+        *,
+        normals: npt.ArrayLike,
+        out_normals: _FloatArray | None = None,
+        **options: Unpack[_SkinOptions],
+    ) -> tuple[_FloatArray, _FloatArray]: ...
 
-@overload
-def skin_dqs(
-    skinning: npt.ArrayLike,
-    positions: npt.ArrayLike,
-    joint_indices: npt.ArrayLike,
-    joint_weights: npt.ArrayLike,
-    *,
-    normals: npt.ArrayLike,
-    out: _FloatArray | None = None,
-    out_normals: _FloatArray | None = None,
-    threads: int = 0,
-    check_finite: bool = True,
-    reference: bool = False,
-) -> tuple[_FloatArray, _FloatArray]: ...
+skin_lbs: _LbsOrDqs
+"""Linear blend skinning: (V, 3) posed positions in model space."""
+skin_dqs: _LbsOrDqs
+"""Dual quaternion skinning (signs aligned to the largest weight, normalised): (V, 3) positions."""
+
 @overload
 def skin_cor(
     skinning: npt.ArrayLike,
@@ -289,11 +270,8 @@ def skin_cor(
     centers: npt.ArrayLike,
     *,
     normals: None = None,
-    out: _FloatArray | None = None,
     out_normals: None = None,
-    threads: int = 0,
-    check_finite: bool = True,
-    reference: bool = False,
+    **options: Unpack[_SkinOptions],
 ) -> _FloatArray:
     """Skinning with optimised centres of rotation ((V, 3) centers from rotation_centers())."""
 
@@ -306,11 +284,8 @@ def skin_cor(
     centers: npt.ArrayLike,
     *,
     normals: npt.ArrayLike,
-    out: _FloatArray | None = None,
     out_normals: _FloatArray | None = None,
-    threads: int = 0,
-    check_finite: bool = True,
-    reference: bool = False,
+    **options: Unpack[_SkinOptions],
 ) -> tuple[_FloatArray, _FloatArray]: ...
 @overload
 def skin_blend(
@@ -321,11 +296,8 @@ def skin_blend(
     blend: float | npt.ArrayLike = 0.5,
     *,
     normals: None = None,
-    out: _FloatArray | None = None,
     out_normals: None = None,
-    threads: int = 0,
-    check_finite: bool = True,
-    reference: bool = False,
+    **options: Unpack[_SkinOptions],
 ) -> _FloatArray:
     """(1 - b) LBS + b DQS per vertex, b a number or (V,) factors in [0, 1]."""
 
@@ -338,11 +310,8 @@ def skin_blend(
     blend: float | npt.ArrayLike = 0.5,
     *,
     normals: npt.ArrayLike,
-    out: _FloatArray | None = None,
     out_normals: _FloatArray | None = None,
-    threads: int = 0,
-    check_finite: bool = True,
-    reference: bool = False,
+    **options: Unpack[_SkinOptions],
 ) -> tuple[_FloatArray, _FloatArray]: ...
 def rotation_centers(
     positions: npt.ArrayLike,
@@ -477,3 +446,664 @@ def sample_character(
     fps: float = 24.0,
 ) -> GltfDocument:
     """A capped cylinder (metres, along +Y) skinned to a chain 'bone_0'..., with a 'bend' animation."""
+
+# ---- OBJ and mesh sequences ----------------------------------------------------------------------------
+
+def read_obj(
+    path: _Path, *, max_vertices: int = 50000000, max_triangles: int = 50000000
+) -> tuple[_Float64, _Int32]:
+    """((V, 3) float64 positions in the file's space, (F, 3) int32 0-based triangles, polygons fanned)."""
+
+def write_obj(
+    path: _Path,
+    positions: npt.ArrayLike,
+    faces: npt.ArrayLike | None = None,
+    *,
+    precision: Literal["float", "exact"] = "float",
+    comment: str = "",
+) -> None:
+    """Writes (V, 3) positions and (F, 3) 0-based triangles (temporary file, then rename)."""
+
+def read_mesh_sequence(
+    pattern: str, expected_vertices: int = -1, *, max_vertices: int = 50000000, max_triangles: int = 50000000
+) -> tuple[list[str], _Float64, _Int32]:
+    """(files in natural order, (F, V, 3) float64 frames, the first frame's (T, 3) int32 triangles)."""
+
+class SkinnedMeshSet:
+    """One skin's primitives as one mesh: rest (V, 3), joint_indices (V, k) uint16, joint_weights (V, k)
+    float32, faces (F, 3) int32, in the vertex order of `rigsolve pose -o` frames."""
+
+    @property
+    def rest(self) -> _Float64: ...
+    @property
+    def joint_indices(self) -> _UInt16: ...
+    @property
+    def joint_weights(self) -> _Float32: ...
+    @property
+    def faces(self) -> _Int32: ...
+    @property
+    def parts(self) -> list[dict[str, int]]:
+        """{mesh, primitive, first_vertex, num_vertices, document_first_vertex} per primitive."""
+    @property
+    def document_vertices(self) -> int: ...
+
+def gather_skinned_meshes(document: GltfDocument, skin: int = 0) -> SkinnedMeshSet: ...
+
+# ---- Solver options ------------------------------------------------------------------------------------
+
+def default_options(
+    name: Literal["ik_solver", "ccd", "fabrik", "pose_fit", "weight_fit", "transform_fit"]
+) -> dict[str, Any]:
+    """The keyword options of a solver and their defaults, read from its default-constructed C++ struct."""
+
+# ---- ik ------------------------------------------------------------------------------------------------
+# Angles in radians (JointModel) or degrees (IkRig.from_dict / from_json / read: docs/ik-rig.md).
+# Targets, poles and aim points are model space, metres; quaternions (4,) x, y, z, w.
+
+_Joint = int | str
+
+class JointModel:
+    """How one joint moves relative to its rest rotation, with exact limits (radians, rest-local axes)."""
+
+    @staticmethod
+    def locked() -> JointModel: ...
+    @staticmethod
+    def ball(*, stiffness: float = 0.0) -> JointModel: ...
+    @staticmethod
+    def hinge(axis: npt.ArrayLike, min_angle: float, max_angle: float, *, stiffness: float = 0.0) -> JointModel: ...
+    @staticmethod
+    def swing_twist(
+        axis: npt.ArrayLike, twist_min: float, twist_max: float, swing_y: float, swing_z: float, *, stiffness: float = 0.0
+    ) -> JointModel: ...
+    @staticmethod
+    def euler(order: str, min: npt.ArrayLike, max: npt.ArrayLike, *, stiffness: float = 0.0) -> JointModel: ...
+    @property
+    def type(self) -> Literal["locked", "hinge", "euler", "ball", "swing_twist"]: ...
+    @property
+    def axis(self) -> _Float64: ...
+    @property
+    def min_angle(self) -> float: ...
+    @property
+    def max_angle(self) -> float: ...
+    @property
+    def swing_y(self) -> float: ...
+    @property
+    def swing_z(self) -> float: ...
+    @property
+    def euler_order(self) -> str: ...
+    @property
+    def euler_min(self) -> _Float64: ...
+    @property
+    def euler_max(self) -> _Float64: ...
+    @property
+    def stiffness(self) -> float: ...
+    @property
+    def num_params(self) -> int: ...
+
+class IkTarget:
+    """One IK goal (model space): type, effector (index or name), position (3,), orientation (4,) x, y, z, w,
+    axis / up (3,) in the joint frame, pole (3,), weight. Values may change between solves."""
+
+    @property
+    def type(self) -> Literal["position", "orientation", "pose", "aim", "pole"]: ...
+    @property
+    def effector(self) -> int | str: ...
+    position: _Float64
+    orientation: _Float64
+    axis: _Float64
+    up: _Float64
+    pole: _Float64
+    weight: float
+
+def position_target(effector: int | str, position: npt.ArrayLike, *, weight: float = 1.0) -> IkTarget: ...
+def orientation_target(effector: int | str, orientation: npt.ArrayLike, *, weight: float = 1.0) -> IkTarget:
+    """orientation: (4,) unit quaternion in x, y, z, w order."""
+
+def pose_target(
+    effector: int | str, position: npt.ArrayLike, orientation: npt.ArrayLike, *, weight: float = 1.0
+) -> IkTarget: ...
+def aim_target(
+    effector: int | str,
+    axis: npt.ArrayLike,
+    at: npt.ArrayLike,
+    *,
+    up: npt.ArrayLike | None = None,
+    pole: npt.ArrayLike | None = None,
+    weight: float = 1.0,
+) -> IkTarget: ...
+def pole_target(effector: int | str, pole: npt.ArrayLike, *, weight: float = 1.0) -> IkTarget: ...
+
+class IkReport:
+    """status, message, (N,) position_errors (m) and orientation_errors (rad), maxima, iterations, restarts, time_us."""
+
+    @property
+    def status(self) -> Literal["converged", "unreachable_best_effort", "budget_exhausted"]: ...
+    @property
+    def ok(self) -> bool: ...
+    @property
+    def message(self) -> str: ...
+    @property
+    def position_errors(self) -> _Float64: ...
+    @property
+    def orientation_errors(self) -> _Float64: ...
+    @property
+    def max_position_error(self) -> float: ...
+    @property
+    def max_orientation_error(self) -> float: ...
+    @property
+    def iterations(self) -> int: ...
+    @property
+    def restarts(self) -> int: ...
+    @property
+    def time_us(self) -> float: ...
+
+class IkRig:
+    """Free joints (JointModel, limits), the translating joint and named effectors on a skeleton."""
+
+    def __init__(
+        self,
+        skeleton: Skeleton,
+        joints: Mapping[_Joint, JointModel] | None = None,
+        effectors: Sequence[tuple[str, _Joint] | tuple[str, _Joint, npt.ArrayLike]] | None = None,
+        *,
+        root_translates: bool = False,
+        translation_joint: _Joint = 0,
+    ) -> None: ...
+    @staticmethod
+    def from_json(skeleton: Skeleton, text: str) -> IkRig:
+        """docs/ik-rig.md's JSON (angles in degrees)."""
+    @staticmethod
+    def from_dict(skeleton: Skeleton, description: Mapping[str, Any]) -> IkRig:
+        """The JSON schema as a dict (angles in degrees)."""
+    @staticmethod
+    def read(skeleton: Skeleton, path: _Path) -> IkRig: ...
+    @property
+    def skeleton(self) -> Skeleton: ...
+    @property
+    def num_params(self) -> int: ...
+    @property
+    def num_effectors(self) -> int: ...
+    @property
+    def effector_names(self) -> list[str]: ...
+    def effector(self, effector: int | str) -> tuple[str, int, _Float64]: ...
+    def find_effector(self, name: str) -> int: ...
+    def joint(self, joint: _Joint) -> JointModel: ...
+    @property
+    def root_translates(self) -> bool: ...
+    @property
+    def translated_root(self) -> int: ...
+    @property
+    def param_offsets(self) -> _Int32: ...
+    @property
+    def translation_offset(self) -> int: ...
+    @property
+    def lower_bounds(self) -> _Float64: ...
+    @property
+    def upper_bounds(self) -> _Float64: ...
+    def rest_params(self) -> _Float64: ...
+    def mid_range_params(self) -> _Float64: ...
+    def params_to_pose(self, params: npt.ArrayLike, base: Pose | None = None) -> Pose:
+        """(P,) parameters to a Pose (quaternions x, y, z, w); other values from base (default rest)."""
+    def pose_to_params(self, pose: Pose) -> _Float64: ...
+    def pose_within_limits(self, pose: Pose, tolerance: float = 1e-09) -> bool: ...
+    def evaluate(self, targets: Sequence[IkTarget], pose: Pose) -> IkReport: ...
+
+class _IkSolverOptions(TypedDict, total=False):
+    backend: Literal["projected_lm", "ceres"]
+    start: Literal["pose", "rest", "mid-range"]
+    max_iterations: int
+    max_time_us: float
+    max_restarts: int
+    max_iterations_per_attempt: int
+    seed: int
+    align_root: bool
+    position_tolerance: float
+    orientation_tolerance: float
+    rest_weight: float
+    previous_weight: float
+    polish: bool
+    limit_avoidance_rate: float
+    limit_avoidance_margin: float
+    initial_trust_region_radius: float
+    warm_start_trust_region_radius: float
+    min_relative_decrease: float
+    function_tolerance: float
+    gradient_tolerance: float
+    parameter_tolerance: float
+    stall_iterations: int
+    stall_relative_decrease: float
+
+class IkSolver:
+    """Bounded Levenberg-Marquardt over every target at once; built for a rig and a target layout."""
+
+    def __init__(
+        self,
+        rig: IkRig,
+        targets: Sequence[IkTarget],
+        *,
+        backend: Literal["projected_lm", "ceres"] = "projected_lm",
+        start: Literal["pose", "rest", "mid-range"] = "pose",
+        max_iterations: int = 100,
+        max_time_us: float = 0.0,
+        max_restarts: int = 0,
+        max_iterations_per_attempt: int = 40,
+        seed: int = 0,
+        align_root: bool = True,
+        position_tolerance: float = 1e-06,
+        orientation_tolerance: float = 1e-05,
+        rest_weight: float = 0.0,
+        previous_weight: float = 0.0,
+        polish: bool = True,
+        limit_avoidance_rate: float = 0.02,
+        limit_avoidance_margin: float = 0.6,
+        initial_trust_region_radius: float = 1.0,
+        warm_start_trust_region_radius: float = 10000.0,
+        min_relative_decrease: float = 0.001,
+        function_tolerance: float = 1e-06,
+        gradient_tolerance: float = 1e-10,
+        parameter_tolerance: float = 1e-08,
+        stall_iterations: int = 10,
+        stall_relative_decrease: float = 0.001,
+    ) -> None: ...
+    def solve(self, targets: Sequence[IkTarget], pose: Pose | None = None) -> tuple[Pose, IkReport]:
+        """(new Pose, report); quaternions x, y, z, w. Releases the GIL."""
+    @property
+    def options(self) -> dict[str, Any]: ...
+    def set_options(self, **options: Unpack[_IkSolverOptions]) -> None: ...
+    @property
+    def rig(self) -> IkRig: ...
+    @property
+    def num_residuals(self) -> int: ...
+
+def solve_ccd(
+    rig: IkRig,
+    targets: Sequence[IkTarget],
+    pose: Pose | None = None,
+    *,
+    max_iterations: int = 200,
+    max_time_us: float = 0.0,
+    position_tolerance: float = 1e-05,
+    orientation_tolerance: float = 0.0001,
+    stall_iterations: int = 10,
+    min_relative_improvement: float = 0.0001,
+    max_step_angle: float = 3.141592653589793,
+) -> tuple[Pose, IkReport]:
+    """Cyclic coordinate descent: position / orientation / pose targets. (new Pose, report)."""
+
+def solve_fabrik(
+    rig: IkRig,
+    targets: Sequence[IkTarget],
+    pose: Pose | None = None,
+    *,
+    max_iterations: int = 200,
+    max_time_us: float = 0.0,
+    position_tolerance: float = 1e-05,
+    orientation_tolerance: float = 0.0001,
+    stall_iterations: int = 10,
+    min_relative_improvement: float = 0.0001,
+    chain_root: int = -1,
+) -> tuple[Pose, IkReport]:
+    """FABRIK: position targets on chains. (new Pose, report)."""
+
+def two_bone_ik(
+    skeleton: Skeleton,
+    pose: Pose,
+    start: _Joint,
+    mid: _Joint,
+    end: _Joint,
+    target: npt.ArrayLike,
+    *,
+    pole_vector: npt.ArrayLike = (0.0, 1.0, 0.0),
+    mid_axis: npt.ArrayLike = (0.0, 0.0, 1.0),
+    end_offset: npt.ArrayLike = (0.0, 0.0, 0.0),
+    twist_angle: float = 0.0,
+    soften: float = 0.0,
+    weight: float = 1.0,
+) -> tuple[Pose, bool]:
+    """Analytic two-bone IK: (new Pose, reached)."""
+
+def aim_ik(
+    skeleton: Skeleton,
+    pose: Pose,
+    joint: _Joint,
+    target: npt.ArrayLike,
+    *,
+    forward: npt.ArrayLike = (0.0, 0.0, 1.0),
+    up: npt.ArrayLike | None = (0.0, 1.0, 0.0),
+    pole_vector: npt.ArrayLike = (0.0, 1.0, 0.0),
+    offset: npt.ArrayLike = (0.0, 0.0, 0.0),
+    twist_angle: float = 0.0,
+    weight: float = 1.0,
+) -> tuple[Pose, bool]:
+    """Analytic aim (look-at) IK: (new Pose, reached)."""
+
+# ---- fitting: pose fit ---------------------------------------------------------------------------------
+
+class Marker:
+    """A point on a joint (on_joint) or on the skin (on_surface) for PoseFitter.for_markers."""
+
+    @staticmethod
+    def on_joint(name: str, joint: _Joint, offset: npt.ArrayLike = (0.0, 0.0, 0.0)) -> Marker: ...
+    @staticmethod
+    def on_surface(name: str, vertices: Sequence[int], barycentric: npt.ArrayLike | None = None) -> Marker: ...
+    @property
+    def name(self) -> str: ...
+    @property
+    def kind(self) -> Literal["joint", "surface"]: ...
+    @property
+    def joint(self) -> _Joint | None: ...
+    @property
+    def offset(self) -> _Float64: ...
+    @property
+    def vertices(self) -> list[int]: ...
+
+class PoseFitProgress:
+    """Passed to the progress callback after every iteration."""
+
+    frame: int
+    frames_done: int
+    num_frames: int
+    iteration: int
+    cost: float
+
+_FitStatus = Literal["converged", "budget_exhausted", "stopped", "failed"]
+
+class PoseFitFrameReport:
+    @property
+    def status(self) -> _FitStatus: ...
+    observed: int
+    rmse: float
+    max_error: float
+    rmse_relative: float
+    max_error_relative: float
+    initial_rmse: float
+    cost: float
+    iterations: int
+    time_ms: float
+
+class PoseFitReport:
+    """Per frame: frames and (F,) arrays; overall: status, message, time_ms, diagonal (metres)."""
+
+    @property
+    def frames(self) -> list[PoseFitFrameReport]: ...
+    @property
+    def status(self) -> _FitStatus: ...
+    @property
+    def message(self) -> str: ...
+    @property
+    def time_ms(self) -> float: ...
+    @property
+    def diagonal(self) -> float: ...
+    @property
+    def max_rmse_relative(self) -> float: ...
+    @property
+    def frame_status(self) -> list[str]: ...
+    @property
+    def rmse(self) -> _Float64: ...
+    @property
+    def max_error(self) -> _Float64: ...
+    @property
+    def rmse_relative(self) -> _Float64: ...
+    @property
+    def max_error_relative(self) -> _Float64: ...
+    @property
+    def initial_rmse(self) -> _Float64: ...
+    @property
+    def iterations(self) -> _Int32: ...
+    @property
+    def frame_time_ms(self) -> _Float64: ...
+
+_Progress = Callable[[PoseFitProgress], bool | None]
+
+class _PoseFitOptions(TypedDict, total=False):
+    method: Literal["lbs", "dqs"]
+    loss: str
+    fit_translations: bool
+    fit_scale: bool
+    nan_is_missing: bool
+    rest_weight: float
+    smoothness_weight: float
+    window: int
+    max_iterations: int
+    function_tolerance: float
+    gradient_tolerance: float
+    parameter_tolerance: float
+    initial_trust_region_radius: float
+    warm_start_trust_region_radius: float
+    threads: int
+    confidence: npt.ArrayLike | None
+    rig: IkRig | None
+    progress: _Progress | None
+
+class PoseFitter:
+    """Poses from observed meshes through LBS / DQS (rest (V, 3), joint_indices / joint_weights (V, k))."""
+
+    def __init__(
+        self,
+        skeleton: Skeleton,
+        rest: npt.ArrayLike,
+        joint_indices: npt.ArrayLike,
+        joint_weights: npt.ArrayLike,
+        *,
+        method: Literal["lbs", "dqs"] = "lbs",
+        loss: str = "none",
+        fit_translations: bool = False,
+        fit_scale: bool = False,
+        nan_is_missing: bool = False,
+        rest_weight: float = 0.0,
+        smoothness_weight: float = 0.0,
+        window: int = 1,
+        max_iterations: int = 50,
+        function_tolerance: float = 1e-12,
+        gradient_tolerance: float = 1e-14,
+        parameter_tolerance: float = 1e-12,
+        initial_trust_region_radius: float = 1.0,
+        warm_start_trust_region_radius: float = 10000.0,
+        threads: int = 1,
+        confidence: npt.ArrayLike | None = None,
+        rig: IkRig | None = None,
+        progress: _Progress | None = None,
+    ) -> None: ...
+    @staticmethod
+    def for_markers(
+        skeleton: Skeleton,
+        rest: npt.ArrayLike,
+        joint_indices: npt.ArrayLike,
+        joint_weights: npt.ArrayLike,
+        markers: Sequence[Marker],
+        **options: Unpack[_PoseFitOptions],
+    ) -> PoseFitter:
+        """Observations are M markers: frames (F, M, 3), NaN rows missing."""
+    def fit(
+        self, frames: npt.ArrayLike | Sequence[npt.ArrayLike], poses: Sequence[Pose] | None = None, *,
+        progress: _Progress | None = ...
+    ) -> tuple[list[Pose], PoseFitReport]:
+        """frames (F, V, 3) or F (V, 3) arrays -> (F new Poses, quaternions x, y, z, w; report). Releases the GIL;
+        Ctrl-C raises KeyboardInterrupt after the current iteration."""
+    @property
+    def num_observations(self) -> int: ...
+    @property
+    def num_params(self) -> int: ...
+    @property
+    def diagonal(self) -> float: ...
+    @property
+    def skeleton(self) -> Skeleton: ...
+
+# ---- fitting: weights and transforms -------------------------------------------------------------------
+
+def skinning_matrices_per_frame(skeleton: Skeleton, poses: Sequence[Pose]) -> _Float64:
+    """(F, J, 4, 4) skinning matrices (model @ inverse bind) of F poses (quaternions x, y, z, w)."""
+
+class WeightFitReport:
+    """fit_weights' outcome; errors in metres over every vertex and frame."""
+
+    @property
+    def termination(self) -> Literal["converged", "max_sweeps", "cancelled"]: ...
+    rmse_before: float
+    rmse_after: float
+    max_error: float
+    bbox_diagonal: float
+    @property
+    def vertex_rmse(self) -> _Float64:
+        """(V,) metres, after."""
+    time_seconds: float
+    sweeps: int
+    iterations: int
+    num_degenerate: int
+    num_pruned: int
+    num_locked: int
+
+class TransformFitReport:
+    """fit_transforms' outcome; errors in metres."""
+
+    rmse_before: float
+    rmse_after: float
+    max_error: float
+    @property
+    def frame_rmse(self) -> _Float64:
+        """(F,) metres, after."""
+    time_seconds: float
+    sweeps: int
+    refine_iterations: int
+    num_unsupported_joints: int
+
+_FractionProgress = Callable[[float], bool | None]
+
+def fit_weights(
+    rest: npt.ArrayLike,
+    skinning: npt.ArrayLike,
+    frames: npt.ArrayLike,
+    *,
+    method: Literal["lbs", "dqs"] = "lbs",
+    max_influences: int = 4,
+    num_candidates: int = 0,
+    smoothness: float = 0.0,
+    max_sweeps: int = 20,
+    sweep_tolerance: float = 1e-06,
+    max_dqs_iterations: int = 30,
+    num_threads: int = 1,
+    triangles: npt.ArrayLike | None = None,
+    confidence: npt.ArrayLike | None = None,
+    initial: tuple[npt.ArrayLike, npt.ArrayLike] | None = None,
+    locked: npt.ArrayLike | None = None,
+    joint_mask: npt.ArrayLike | None = None,
+    candidates: npt.ArrayLike | None = None,
+    progress: _FractionProgress | None = None,
+) -> tuple[_UInt16, _Float32, WeightFitReport]:
+    """rest (V, 3), skinning (F, J, 4, 4) or (F, J, 3, 4), frames (F, V, 3) -> ((V, k) uint16 joint indices,
+    (V, k) float32 weights, report). Releases the GIL; Ctrl-C raises KeyboardInterrupt."""
+
+def fit_transforms(
+    rest: npt.ArrayLike,
+    joint_indices: npt.ArrayLike,
+    joint_weights: npt.ArrayLike,
+    frames: npt.ArrayLike,
+    *,
+    method: Literal["lbs", "dqs"] = "lbs",
+    max_sweeps: int = 10,
+    sweep_tolerance: float = 1e-09,
+    refine: bool = True,
+    max_refine_iterations: int = 20,
+    num_threads: int = 1,
+    num_joints: int = 0,
+    confidence: npt.ArrayLike | None = None,
+    initial: npt.ArrayLike | None = None,
+    locked_joints: npt.ArrayLike | None = None,
+    progress: _FractionProgress | None = None,
+) -> tuple[_Float64, TransformFitReport]:
+    """rest (V, 3), (V, k) weights, frames (F, V, 3) -> ((F, J, 4, 4) rigid skinning matrices, report)."""
+
+# ---- fitting: skinning decomposition -------------------------------------------------------------------
+
+class DecomposeProgress:
+    """What decompose's progress callback receives after every iteration."""
+
+    stage: Literal["init", "alternate", "hierarchy"]
+    iteration: int
+    rmse: float
+    rmse_relative: float
+
+class DecomposeIteration:
+    """One iteration of a decomposition: stage, iteration (within the stage), rmse (metres), seconds."""
+
+    stage: Literal["init", "alternate", "hierarchy"]
+    iteration: int
+    rmse: float
+    seconds: float
+
+class DecomposeReport:
+    """decompose's outcome; errors in metres over every vertex and frame."""
+
+    iterations: list[DecomposeIteration]
+    @property
+    def iteration_rmse(self) -> _Float64:
+        """(n,) metres, one per iteration."""
+    @property
+    def iteration_stages(self) -> list[str]: ...
+    bbox_diagonal: float
+    rmse_init: float
+    rmse_free: float
+    rmse_hierarchy: float
+    rmse: float
+    max_error: float
+    @property
+    def vertex_rmse(self) -> _Float64:
+        """(V,) metres, final."""
+    num_bones_used: int
+    num_reseeded: int
+    stopped: bool
+    @property
+    def joint_drift(self) -> _Float64:
+        """(B,) metres per joint (hierarchy only; else empty)."""
+    max_joint_drift: float
+    time_init: float
+    time_alternate: float
+    time_hierarchy: float
+    time_total: float
+
+class DecomposeResult:
+    """decompose's result: B bones, F frames, V vertices, k influences."""
+
+    joint_indices: _UInt16
+    """(V, k) bone indices."""
+    joint_weights: _Float32
+    """(V, k) weights summing to one."""
+    transforms: _Float64
+    """(F, B, 4, 4) rigid skinning matrices, rest model space -> posed model space."""
+    bone_rest: _Float64
+    """(B, 4, 4) bone rest frames in model space (identity rotations)."""
+    parents: _Int32 | None
+    """(B,) bone parents, -1 for a root: a tree with hierarchy, else every bone a root."""
+    skeleton: Skeleton | None
+    """Joint j = bone j named 'bone_j': the inferred tree with hierarchy, else a forest of free bones."""
+    poses: list[Pose]
+    """F poses of the skeleton (local TRS, quaternions x, y, z, w)."""
+    report: DecomposeReport
+
+def decompose(
+    rest: npt.ArrayLike,
+    frames: npt.ArrayLike | Sequence[npt.ArrayLike],
+    *,
+    triangles: npt.ArrayLike | None = None,
+    progress: Callable[[DecomposeProgress], bool | None] | None = None,
+    num_bones: int = 0,
+    method: Literal["lbs", "dqs"] = "lbs",
+    max_influences: int = 4,
+    smoothness: float = 0.0,
+    max_iterations: int = 30,
+    tolerance: float = 0.0001,
+    patience: int = 3,
+    init_iterations: int = 10,
+    min_cluster_size: int = 0,
+    neighbours: int = 8,
+    seed: int = 0,
+    hierarchy: bool = False,
+    root_bone: int = -1,
+    hierarchy_iterations: int = 2,
+    pose_max_iterations: int = 50,
+    num_threads: int = 1,
+) -> DecomposeResult:
+    """rest (V, 3), frames (F, V, 3) or F (V, 3) arrays -> bones, (V, k) weights, (F, B, 4, 4) transforms
+    and a Skeleton with F Poses (quaternions x, y, z, w; a joint tree with hierarchy=True, else a forest).
+    num_bones is required (1 .. V).
+    Releases the GIL; Ctrl-C raises KeyboardInterrupt after the current iteration."""

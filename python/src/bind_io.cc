@@ -1,5 +1,5 @@
-// io/: the glTF document (skins, meshes, animations), reading .gltf / .glb, writing .glb, and the
-// generated sample character.
+// io/: the glTF document (skins, meshes, animations), reading .gltf / .glb, writing .glb, the
+// generated sample character, OBJ files, mesh sequences and a skin's meshes gathered for fitting.
 #include <pybind11/stl.h>
 
 #include <climits>
@@ -7,6 +7,8 @@
 
 #include "common.h"
 #include "rigsolve/io/gltf.h"
+#include "rigsolve/io/mesh_sequence.h"
+#include "rigsolve/io/obj.h"
 #include "rigsolve/io/sample_character.h"
 #include "types.h"
 
@@ -283,6 +285,53 @@ py::bytes WriteBytes(const PyDocument& doc, int influence_sets, const std::strin
   return py::bytes(reinterpret_cast<const char*>(bytes.data()), bytes.size());
 }
 
+// (F, 3) faces from 0-based uint32 corners: int32 in place when every index fits, else int64.
+py::object FacesFromCpp(std::vector<uint32_t>&& indices) {
+  const py::ssize_t f = static_cast<py::ssize_t>(indices.size() / 3);
+  bool fits = true;
+  for (uint32_t i : indices) fits = fits && i <= static_cast<uint32_t>(INT_MAX);
+  if (fits) return AdoptArray<int32_t>(std::move(indices), {f, 3});
+  py::array_t<int64_t> a({f, py::ssize_t{3}});
+  std::copy(indices.begin(), indices.end(), a.mutable_data());
+  return a;
+}
+
+std::vector<uint32_t> FacesToCpp(const py::object& faces, py::ssize_t num_vertices) {
+  std::vector<uint32_t> out;
+  if (faces.is_none()) return out;
+  py::array_t<int64_t, py::array::c_style> f = Int64Array(faces, "faces", {-1, 3}, "(F, 3)");
+  out.reserve(f.size());
+  for (py::ssize_t i = 0; i < f.size(); ++i) {
+    const int64_t x = f.data()[i];
+    if (x < 0 || x >= num_vertices) {
+      throw py::value_error("faces[" + std::to_string(i / 3) + ", " + std::to_string(i % 3) + "] = " + std::to_string(x) +
+                            " is not a vertex index (V = " + std::to_string(num_vertices) + ")");
+    }
+    out.push_back(static_cast<uint32_t>(x));
+  }
+  return out;
+}
+
+ObjReadOptions ObjOptions(int64_t max_vertices, int64_t max_triangles) {
+  ObjReadOptions o;
+  o.max_vertices = max_vertices;
+  o.max_triangles = max_triangles;
+  return o;
+}
+
+ObjPrecision ParsePrecision(const std::string& p) {
+  if (p == "float") return ObjPrecision::kFloat;
+  if (p == "exact") return ObjPrecision::kExact;
+  throw py::value_error("precision: '" + p + "' is not one of 'float', 'exact'");
+}
+
+// One skin's primitives as one mesh (mesh_sequence.h), numpy arrays.
+struct PySkinnedMeshSet {
+  py::object rest, joint_indices, joint_weights, faces;
+  py::list parts;
+  int document_vertices = 0;
+};
+
 }  // namespace
 
 void BindIo(py::module_& m) {
@@ -517,6 +566,160 @@ at fps; each joint rotates about its local Z by bend_radians * sin(2 pi f / (num
 Returns:
     A GltfDocument with skins[0], meshes[0] (one primitive: positions, normals, faces, k = 4 weights with
     at most two non-zero, summing to one) and animations[0].
+)doc");
+
+  // ---- OBJ and mesh sequences ----
+  const ObjReadOptions obj_defaults;
+  m.def(
+      "read_obj",
+      [](const py::object& path, int64_t max_vertices, int64_t max_triangles) {
+        const std::string p = FsPath(path);
+        const ObjReadOptions o = ObjOptions(max_vertices, max_triangles);
+        std::optional<Result<ObjMesh>> r;
+        {
+          py::gil_scoped_release release;
+          r.emplace(ReadObj(p, o));
+        }
+        ObjMesh mesh = ValueOrThrow(std::move(*r));
+        const py::ssize_t v = mesh.positions.rows();
+        return py::make_tuple(AdoptArray<double>(std::move(mesh.positions), {v, 3}), FacesFromCpp(std::move(mesh.indices)));
+      },
+      py::arg("path"), py::kw_only(), py::arg("max_vertices") = obj_defaults.max_vertices,
+      py::arg("max_triangles") = obj_defaults.max_triangles, R"doc(
+Reads a Wavefront OBJ file: vertex positions and triangles only (obj.h).
+
+Returns:
+    (positions, faces): (V, 3) float64 in the file's space and units (rigsolve writes glTF model space,
+    metres) and (F, 3) int32 0-based triangle corners (polygons fan-triangulated; (0, 3) when the file
+    has no faces).
+
+Raises:
+    ValueError: invalid content (NaN, index 0, too many vertices, a face index out of range), the message
+        "PATH:LINE: ..."; RuntimeError: text that is not OBJ (data_loss) or a file that cannot be read.
+
+The GIL is released while the file is read.
+)doc");
+  const ObjWriteOptions obj_write;
+  m.def(
+      "write_obj",
+      [](const py::object& path, const py::object& positions, const py::object& faces, const std::string& precision,
+         const std::string& comment) {
+        const std::string p = FsPath(path);
+        CArrayD pos = Float64Array(positions, "positions", {-1, 3}, "(V, 3)");
+        const Points3d points = Eigen::Map<const Points3d>(pos.data(), pos.shape(0), 3);
+        const std::vector<uint32_t> indices = FacesToCpp(faces, pos.shape(0));
+        ObjWriteOptions o;
+        o.precision = ParsePrecision(precision);
+        o.comment = comment;
+        Status s;
+        {
+          py::gil_scoped_release release;
+          s = WriteObj(p, points, indices, o);
+        }
+        ThrowIfError(s);
+      },
+      py::arg("path"), py::arg("positions"), py::arg("faces") = py::none(), py::kw_only(),
+      py::arg("precision") = obj_write.precision == ObjPrecision::kExact ? "exact" : "float",
+      py::arg("comment") = obj_write.comment, R"doc(
+Writes (V, 3) positions and (F, 3) 0-based triangle corners (None: no faces, a point set) as OBJ,
+to a temporary file beside `path`, then renamed into place.
+
+Args:
+    precision: 'float' (%.9g: exact once rounded to float32) or 'exact' (shortest text that reads back
+        as the same float64).
+    comment: written first as '#' lines when not empty.
+
+Raises:
+    ValueError: NaN/Inf positions, a face index out of range; RuntimeError: the OS refused the write.
+)doc");
+  m.def(
+      "read_mesh_sequence",
+      [](const std::string& pattern, int expected_vertices, int64_t max_vertices, int64_t max_triangles) {
+        const ObjReadOptions o = ObjOptions(max_vertices, max_triangles);
+        std::optional<Result<MeshSequence>> r;
+        {
+          py::gil_scoped_release release;
+          r.emplace(ReadMeshSequence(pattern, expected_vertices, o));
+        }
+        MeshSequence seq = ValueOrThrow(std::move(*r));
+        const py::ssize_t f = static_cast<py::ssize_t>(seq.frames.size());
+        const py::ssize_t v = f > 0 ? seq.frames[0].rows() : 0;
+        py::array_t<double> frames({f, v, py::ssize_t{3}});
+        for (py::ssize_t i = 0; i < f; ++i) {
+          std::copy(seq.frames[i].data(), seq.frames[i].data() + v * 3, frames.mutable_data() + i * v * 3);
+        }
+        return py::make_tuple(seq.files, frames, FacesFromCpp(std::move(seq.indices)));
+      },
+      py::arg("pattern"), py::arg("expected_vertices") = -1, py::kw_only(),
+      py::arg("max_vertices") = obj_defaults.max_vertices, py::arg("max_triangles") = obj_defaults.max_triangles,
+      R"doc(
+Reads a numbered sequence of OBJ frames (mesh_sequence.h): `pattern` with *, ? or [...] in the file
+name part ("scan/frame_*.obj"), matched files taken in natural order (frame2 before frame10).
+
+Args:
+    expected_vertices: every frame must have this many vertices (-1: as many as the first).
+
+Returns:
+    (files, frames, faces): list[str] paths, (F, V, 3) float64 positions (PoseFitter.fit's input) and
+    the first frame's (T, 3) int32 triangles.
+
+Raises:
+    ValueError: no file matches (not_found), a frame with another vertex count, invalid OBJ content
+        (the message names the file and line); RuntimeError: unreadable files or text that is not OBJ.
+)doc");
+
+  py::class_<PySkinnedMeshSet>(m, "SkinnedMeshSet", R"doc(
+Every primitive of every mesh bound to one skin, as one mesh (gather_skinned_meshes): the character a
+PoseFitter takes, in the vertex order of `rigsolve pose -o OUT.obj` frames.
+
+Attributes:
+    rest: (V, 3) float64 bind-time model space, metres.
+    joint_indices: (V, k) uint16 skeleton joint indices; joint_weights: (V, k) float32 (padded slots
+        joint 0, weight 0).
+    faces: (F, 3) int32 corners into rest.
+    parts: list of dicts {mesh, primitive, first_vertex, num_vertices, document_first_vertex}.
+    document_vertices: rows of a `pose -o` frame (every mesh of the document).
+)doc")
+      .def_readonly("rest", &PySkinnedMeshSet::rest)
+      .def_readonly("joint_indices", &PySkinnedMeshSet::joint_indices)
+      .def_readonly("joint_weights", &PySkinnedMeshSet::joint_weights)
+      .def_readonly("faces", &PySkinnedMeshSet::faces)
+      .def_readonly("parts", &PySkinnedMeshSet::parts)
+      .def_readonly("document_vertices", &PySkinnedMeshSet::document_vertices)
+      .def("__repr__", [](const PySkinnedMeshSet& s) {
+        return "SkinnedMeshSet(" + std::to_string(s.rest.cast<py::array>().shape(0)) + " vertices, " +
+               Plural(s.parts.size(), "part") + ")";
+      });
+  m.def(
+      "gather_skinned_meshes",
+      [](const PyDocument& doc, int skin) {
+        const GltfDocument cpp = DocumentToCpp(doc);
+        SkinnedMeshSet set = ValueOrThrow(GatherSkinnedMeshes(cpp, skin));
+        PySkinnedMeshSet out;
+        const py::ssize_t v = set.rest.rows(), k = set.weights.influences;
+        out.rest = AdoptArray<double>(std::move(set.rest), {v, 3});
+        out.joint_indices = AdoptArray<uint16_t>(std::move(set.weights.joints), {v, k});
+        out.joint_weights = AdoptArray<float>(std::move(set.weights.weights), {v, k});
+        out.faces = FacesFromCpp(std::move(set.indices));
+        for (const SkinnedMeshSet::Part& p : set.parts) {
+          py::dict d;
+          d["mesh"] = p.mesh;
+          d["primitive"] = p.primitive;
+          d["first_vertex"] = p.first_vertex;
+          d["num_vertices"] = p.num_vertices;
+          d["document_first_vertex"] = p.document_first_vertex;
+          out.parts.append(d);
+        }
+        out.document_vertices = set.document_vertices;
+        return out;
+      },
+      py::arg("document"), py::arg("skin") = 0, R"doc(
+Every primitive of every mesh bound to doc.skins[skin], concatenated in document order, as a
+SkinnedMeshSet: rest (V, 3), joint_indices / joint_weights (V, k), faces (F, 3).
+
+Raises:
+    ValueError: skin out of range, no mesh bound to it (not_found), a bound primitive without weights or
+        with inconsistent counts (the C++ message).
 )doc");
 }
 

@@ -25,6 +25,8 @@ void ThrowIfError(const Status& status) {
   }
 }
 
+std::string TypeNameOf(py::handle obj) { return py::str(py::type::handle_of(obj).attr("__name__")).cast<std::string>(); }
+
 py::array AsArray(py::handle obj, const std::string& name) {
   if (obj.is_none()) throw py::type_error(name + ": expected an array, got None");
   if (py::isinstance<py::array>(obj)) return py::reinterpret_borrow<py::array>(obj);
@@ -114,6 +116,55 @@ void CheckFinite(const py::array_t<double, py::array::c_style>& a, const std::st
   }
 }
 
+Eigen::Vector3d Vector3(py::handle obj, const std::string& name) {
+  CArrayD a = Float64Array(obj, name, {3}, "(3,)");
+  CheckFinite(a, name);
+  return Eigen::Map<const Eigen::Vector3d>(a.data());
+}
+
+Eigen::Quaterniond UnitQuaternion(py::handle obj, const std::string& name) {
+  CArrayD a = Float64Array(obj, name, {4}, "(4,)");
+  CheckFinite(a, name);
+  Eigen::Quaterniond q(a.data()[3], a.data()[0], a.data()[1], a.data()[2]);
+  const double n = q.norm();
+  if (!(std::abs(n - 1) <= 1e-3)) {
+    throw py::value_error(name + ": norm " + std::to_string(n) + " is not 1 (a unit quaternion in x, y, z, w order)");
+  }
+  q.normalize();
+  return q;
+}
+
+py::array_t<double> Vector3ToArray(const Eigen::Vector3d& v) {
+  py::array_t<double> a({py::ssize_t{3}});
+  Eigen::Map<Eigen::Vector3d>(a.mutable_data()) = v;
+  return a;
+}
+
+py::array_t<double> QuaternionToArray(const Eigen::Quaterniond& q) {
+  py::array_t<double> a({py::ssize_t{4}});
+  Eigen::Map<Eigen::Vector4d>(a.mutable_data()) = q.coeffs();  // x, y, z, w
+  return a;
+}
+
+int JointIndex(const Skeleton& skeleton, py::handle joint, const std::string& name) {
+  if (py::isinstance<py::str>(joint)) {
+    const std::string s = joint.cast<std::string>();
+    const int j = skeleton.FindJoint(s);
+    if (j < 0) throw py::value_error(name + ": no joint named '" + s + "' in the skeleton");
+    return j;
+  }
+  if (py::isinstance<py::bool_>(joint) || !PyIndex_Check(joint.ptr())) {
+    throw py::type_error(name + ": expected a joint index (int) or name (str), got " +
+                         TypeNameOf(joint));
+  }
+  const long long j = py::reinterpret_steal<py::int_>(PyNumber_Index(joint.ptr())).cast<long long>();
+  if (j < 0 || j >= skeleton.num_joints()) {
+    throw py::value_error(name + ": joint " + std::to_string(j) + " is out of range for " +
+                          std::to_string(skeleton.num_joints()) + " joints");
+  }
+  return static_cast<int>(j);
+}
+
 py::array ReadOnly(py::array a) {
   a.attr("flags").attr("writeable") = false;
   return a;
@@ -158,6 +209,32 @@ std::vector<Affine3<double>> ArrayToAffines(py::handle obj, const std::string& n
     out[i].matrix() = Eigen::Map<const Eigen::Matrix<double, 3, 4, Eigen::RowMajor>>(m);
   }
   return out;
+}
+
+namespace {
+std::vector<std::pair<std::string, std::function<py::dict()>>>& DefaultOptionRegistry() {
+  static std::vector<std::pair<std::string, std::function<py::dict()>>> registry;
+  return registry;
+}
+}  // namespace
+
+void AddDefaultOptions(const std::string& name, std::function<py::dict()> defaults) {
+  DefaultOptionRegistry().emplace_back(name, std::move(defaults));
+}
+
+std::vector<std::string> DefaultOptionNames() {
+  std::vector<std::string> names;
+  for (const auto& [n, f] : DefaultOptionRegistry()) names.push_back(n);
+  return names;
+}
+
+py::dict DefaultOptions(const std::string& name) {
+  std::string known;
+  for (const auto& [n, f] : DefaultOptionRegistry()) {
+    if (n == name) return f();
+    known += (known.empty() ? "'" : ", '") + n + "'";
+  }
+  throw py::value_error("default_options: '" + name + "' is not one of " + known);
 }
 
 ParallelRunner* Pool() {

@@ -17,16 +17,18 @@
 #include <pybind11/pybind11.h>
 
 #include <cstdint>
+#include <functional>
 #include <initializer_list>
 #include <string>
 #include <vector>
 
+#include "rigsolve/rig/skeleton.h"
 #include "rigsolve/rig/status.h"
 #include "rigsolve/rig/types.h"
 
 namespace rigsolve {
 class ParallelRunner;
-}
+}  // namespace rigsolve
 
 namespace rigsolve::python {
 
@@ -43,6 +45,9 @@ T ValueOrThrow(Result<T>&& result) {
   ThrowIfError(result.status());
   return std::move(result).value();
 }
+
+// The Python type name of an object, for messages ("got float").
+std::string TypeNameOf(py::handle obj);
 
 // The argument as a numpy array (np.asarray for lists and other array-likes). TypeError for None.
 py::array AsArray(py::handle obj, const std::string& name);
@@ -66,6 +71,17 @@ py::array_t<int64_t, py::array::c_style> Int64Array(py::handle obj, const std::s
 
 // Raises ValueError naming the first element that is NaN or Inf ("translations[2, 1] is nan").
 void CheckFinite(const py::array_t<double, py::array::c_style>& a, const std::string& name);
+
+// Small fixed-size values (IK targets, job vectors): a (3,) or (4,) array-like, finite, else ValueError
+// naming `name`. UnitQuaternion takes x, y, z, w, requires a norm within 1e-3 of 1 and normalises.
+Eigen::Vector3d Vector3(py::handle obj, const std::string& name);
+Eigen::Quaterniond UnitQuaternion(py::handle obj, const std::string& name);
+// (3,) and (4,) (x, y, z, w) float64 arrays.
+py::array_t<double> Vector3ToArray(const Eigen::Vector3d& v);
+py::array_t<double> QuaternionToArray(const Eigen::Quaterniond& q);
+
+// A joint given by index or by name: its index in `skeleton` (ValueError when out of range or unknown).
+int JointIndex(const Skeleton& skeleton, py::handle joint, const std::string& name);
 
 // A read-only view flag for arrays that are snapshots of immutable C++ state (Skeleton properties).
 py::array ReadOnly(py::array a);
@@ -98,10 +114,18 @@ int ResolveThreads(int requested, size_t work);
 // (V, num_joints) float64 dense weights from (V, k) influences (bind_skin.cc; also MeshPrimitive's method).
 py::array DenseWeights(py::handle joint_indices, py::handle joint_weights, int num_joints);
 
+// rigsolve.default_options(name): each solver binding registers the keyword defaults of its option
+// struct under a name ("ik_solver", "pose_fit", ...; module.cc binds the function).
+void AddDefaultOptions(const std::string& name, std::function<py::dict()> defaults);
+py::dict DefaultOptions(const std::string& name);
+std::vector<std::string> DefaultOptionNames();
+
 // Registration, one per binding file (module.cc calls them in this order).
 void BindRig(py::module_& m);
 void BindSkin(py::module_& m);
 void BindIo(py::module_& m);
+void BindIk(py::module_& m);
+void BindPoseFit(py::module_& m);
 void BindInternal(py::module_& m);
 
 }  // namespace rigsolve::python

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "common.h"
+#include "rigsolve/ik/ik_rig.h"
 #include "rigsolve/io/gltf.h"
 #include "rigsolve/rig/pose.h"
 #include "rigsolve/rig/skeleton.h"
@@ -69,6 +70,13 @@ py::object CanonNormals(const py::object& obj);
 py::object CanonFaces(const py::object& obj);
 py::object CanonJointIndices(const py::object& obj);
 py::object CanonJointWeights(const py::object& obj);
+
+// An IkRig together with the skeleton it points into (ik_rig.h keeps a raw pointer): held by
+// std::shared_ptr, shared by the IK solvers and pose fitters built on it, so the skeleton lives as long.
+struct PyIkRig {
+  std::shared_ptr<Skeleton> skeleton;
+  IkRig rig;
+};
 
 PyDocument DocumentFromCpp(GltfDocument&& doc);
 GltfDocument DocumentToCpp(const PyDocument& doc);

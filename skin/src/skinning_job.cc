@@ -4,6 +4,7 @@
 #include <atomic>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <new>
 #include <string>
 #include <utility>
@@ -56,6 +57,7 @@ SkinningPalette<T>& SkinningPalette<T>::operator=(const SkinningPalette& other) 
   }
   ready_ = other.ready_;
   contents_ = other.contents_;
+  identity_stretch_ = other.identity_stretch_;
   return *this;
 }
 
@@ -73,9 +75,11 @@ SkinningPalette<T>& SkinningPalette<T>::operator=(SkinningPalette&& other) noexc
   num_joints_ = other.num_joints_;
   ready_ = other.ready_;
   contents_ = other.contents_;
+  identity_stretch_ = other.identity_stretch_;
   other.linear_ = other.rigid_ = nullptr;
   other.num_joints_ = 0;
   other.ready_ = false;
+  other.identity_stretch_ = false;
   return *this;
 }
 
@@ -93,10 +97,16 @@ template <typename T>
 template <typename U>
 Status SkinningPalette<T>::UpdateImpl(std::span<const Affine3<U>> skinning, PaletteContents contents) {
   ready_ = false;
+  identity_stretch_ = false;
   if (static_cast<int>(skinning.size()) != num_joints_ || !storage_) {
     return InvalidArgument("SkinningPalette::Update: " + std::to_string(skinning.size()) +
                            " skinning matrices for a palette of " + std::to_string(num_joints_) + " joints");
   }
+  // A stretch this close to the identity (largest entry of S - I, T's epsilon) is stored as exactly the
+  // identity: rounding in the polar split leaves rigid matrices a few ulp off it, which would otherwise
+  // keep the kernels' fast path (every stretch the identity) from ever applying.
+  const U identity_tolerance = U(kIdentityStretchUlps) * static_cast<U>(std::numeric_limits<T>::epsilon());
+  bool all_identity = true;
   for (int j = 0; j < num_joints_; ++j) {
     const Affine3<U>& m = skinning[j];
     if (!m.matrix().allFinite()) {
@@ -111,14 +121,20 @@ Status SkinningPalette<T>::UpdateImpl(std::span<const Affine3<U>> skinning, Pale
       T* rig = rigid_ + static_cast<size_t>(j) * kRigidEntry;
       const auto& qr = split.dq.real.coeffs();  // x y z w
       const auto& qd = split.dq.dual.coeffs();
+      const bool identity =
+          (split.stretch - Matrix3<U>::Identity()).cwiseAbs().maxCoeff() <= identity_tolerance;
+      all_identity = all_identity && identity;
       for (int r = 0; r < 3; ++r) {
-        for (int c = 0; c < 3; ++c) rig[3 * r + c] = static_cast<T>(split.stretch(r, c));
+        for (int c = 0; c < 3; ++c) {
+          rig[3 * r + c] = identity ? T(r == c ? 1 : 0) : static_cast<T>(split.stretch(r, c));
+        }
       }
       for (int c = 0; c < 4; ++c) rig[16 + c] = static_cast<T>(qr[c]);
       for (int c = 0; c < 4; ++c) rig[20 + c] = static_cast<T>(qd[c]);
     }
   }
   contents_ = contents;
+  identity_stretch_ = contents == PaletteContents::kAll && all_identity;
   ready_ = true;
   return Status::Ok();
 }
@@ -256,6 +272,7 @@ internal::KernelArgs<T> MakeArgs(const SkinningJob<T>& job) {
   a.linear = job.palette->linear_data();
   a.rigid = job.palette->rigid_data();
   a.num_joints = static_cast<uint32_t>(job.palette->num_joints());
+  a.identity_stretch = job.palette->identity_stretch();
   a.begin = job.begin;
   a.end = job.end;
   auto in = [](const Vec3Stream<const T>& s, const char** p, size_t* st, size_t* cs) {

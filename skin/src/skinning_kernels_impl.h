@@ -86,8 +86,8 @@ RIGSOLVE_KERNEL_INLINE T Rsqrt(T x) {
 template <typename T, int K = 1>
 struct alignas(64) Block {
   T lin[kB][kL];   // blended linear entries (LBS, CoR, blend)
-  T str[kB][8];    // blended stretch s00 .. s21 (DQS, CoR, blend)
-  T s22[kB];       // and its last value
+  T str[kB][8];    // blended stretch s00 .. s21 (DQS, CoR, blend; unused with an identity-stretch palette)
+  T s22[kB];       // and its last value (identity-stretch palette: Σ w_i, the blend being (Σ w_i) I)
   T qs[K][kB][8];  // each influence's real and dual parts times its weight, before sign alignment
   T wv[K][kB];     // each influence's weight, −1 for an index past the palette
   T px[kB], py[kB], pz[kB];
@@ -254,10 +254,14 @@ RIGSOLVE_KERNEL_INLINE void SetIdentityRigid(Block<T, K>* blk, int v) {
 // at all the result is the identity (for CoR the linear entry too). An index past the palette reads the
 // palette's zero entry; with a non-zero weight on it (a caller's error: the templates assert) it may be
 // chosen as pivot, which changes only sign choices, or degenerate the blend (unspecified values).
-template <typename T, int kMethod, int K>
+// kIdentityS (every palette stretch exactly I, KernelArgs::identity_stretch): the stretch blend is
+// (Σ w_i) I, so only its scale Σ w_i is staged (in s22), summed in the same order as the full blend's
+// diagonal (0 + w_0 + w_1 ...: the same value).
+template <typename T, int kMethod, int K, bool kIdentityS>
 RIGSOLVE_KERNEL_INLINE void BlendRigid(const T* __restrict pal, uint32_t nj, const uint16_t* ji, const float* wi,
                                        Block<T, K>* __restrict blk, int v) {
   Row<T, 16> acc_s = Row<T, 16>::Zero();
+  T acc_w = T(0);
   uint32_t any_weight = 0;
   for (int i = 0; i < K; ++i) {
     const T* p = pal + static_cast<size_t>(Clamp(ji[i], nj)) * kR;
@@ -266,13 +270,21 @@ RIGSOLVE_KERNEL_INLINE void BlendRigid(const T* __restrict pal, uint32_t nj, con
     any_weight |= bits & 0x7fffffffu;
     const T w = T(wi[i]);
     blk->wv[i][v] = w;
-    acc_s.AddScaled(w, Row<T, 16>::Load(p));
+    if constexpr (kIdentityS) {
+      acc_w += w;
+    } else {
+      acc_s.AddScaled(w, Row<T, 16>::Load(p));
+    }
     Row<T, 8>::Load(p + kQ).Scaled(w).Store(blk->qs[i][v]);
   }
-  T s[16];
-  acc_s.Store(s);
-  Row<T, 8>::Load(s).Store(blk->str[v]);
-  blk->s22[v] = s[8];
+  if constexpr (kIdentityS) {
+    blk->s22[v] = acc_w;
+  } else {
+    T s[16];
+    acc_s.Store(s);
+    Row<T, 8>::Load(s).Store(blk->str[v]);
+    blk->s22[v] = s[8];
+  }
   if (any_weight == 0) {
     int first = 0;
     while (first < K && !(ji[first] < nj)) ++first;
@@ -380,14 +392,37 @@ RIGSOLVE_KERNEL_INLINE void RotationTimesStretch(T x, T y, T z, T w, T inv, cons
   a->a22 = r20 * s02 + r21 * s12 + r22 * s22;
 }
 
+// R(q) times the stretch (Σ w_i) I of an identity-stretch palette: each entry of R scaled by s (what
+// RotationTimesStretch gives for S = s I, up to the sign of zero).
+template <typename T>
+RIGSOLVE_KERNEL_INLINE void RotationTimesScale(T x, T y, T z, T w, T inv, T s, Affine<T>* a) {
+  const T t2 = T(2) * inv;
+  const T xx = x * x * t2, yy = y * y * t2, zz = z * z * t2;
+  const T xy = x * y * t2, xz = x * z * t2, yz = y * z * t2;
+  const T wx = w * x * t2, wy = w * y * t2, wz = w * z * t2;
+  a->a00 = (T(1) - (yy + zz)) * s, a->a01 = (xy - wz) * s, a->a02 = (xz + wy) * s;
+  a->a10 = (xy + wz) * s, a->a11 = (T(1) - (xx + zz)) * s, a->a12 = (yz - wx) * s;
+  a->a20 = (xz - wy) * s, a->a21 = (yz + wx) * s, a->a22 = (T(1) - (xx + yy)) * s;
+}
+
+// R(q) S from the blended stretch (str, s22), or from its scale alone (s22) for an identity-stretch palette.
+template <typename T, bool kIdentityS>
+RIGSOLVE_KERNEL_INLINE void RotationTimesBlendedStretch(T x, T y, T z, T w, T inv, const T* str, T s22, Affine<T>* a) {
+  if constexpr (kIdentityS) {
+    RotationTimesScale(x, y, z, w, inv, s22, a);
+  } else {
+    RotationTimesStretch(x, y, z, w, inv, str, s22, a);
+  }
+}
+
 // DQS: the blended real and dual parts e and stretch str -> A = R(q) S, b = 2 vec(dual conj(real)) / |real|².
 // The blend step guarantees |real|² > 1e-16 (padding lanes hold the identity).
-template <typename T>
+template <typename T, bool kIdentityS>
 RIGSOLVE_KERNEL_INLINE Affine<T> FromDqsEntry(const Qd<T>& e, const T* str, T s22) {
   const T x = e.x, y = e.y, z = e.z, w = e.w;
   const T inv = T(1) / (x * x + y * y + z * z + w * w);
   Affine<T> a;
-  RotationTimesStretch(x, y, z, w, inv, str, s22, &a);
+  RotationTimesBlendedStretch<T, kIdentityS>(x, y, z, w, inv, str, s22, &a);
   const T dx = e.dx, dy = e.dy, dz = e.dz, dw = e.dw;
   // vec(d conj(r)) = r.w d.v − d.w r.v − d.v × r.v
   const T t2 = T(2) * inv;
@@ -398,13 +433,13 @@ RIGSOLVE_KERNEL_INLINE Affine<T> FromDqsEntry(const Qd<T>& e, const T* str, T s2
 }
 
 // CoR: v' = R(q) S (v − p*) + M p*, i.e. A = R S, b = M p* − A p*.
-template <typename T>
+template <typename T, bool kIdentityS>
 RIGSOLVE_KERNEL_INLINE Affine<T> FromCorEntries(const Qd<T>& e, const T* str, T s22, const T* m, T cx, T cy,
                                                 T cz) {
   const T x = e.x, y = e.y, z = e.z, w = e.w;
   const T inv = T(1) / (x * x + y * y + z * z + w * w);
   Affine<T> a;
-  RotationTimesStretch(x, y, z, w, inv, str, s22, &a);
+  RotationTimesBlendedStretch<T, kIdentityS>(x, y, z, w, inv, str, s22, &a);
   // The dual part is not used; 0 × it keeps its staging row free of gaps (see ZeroPadding).
   const T mx = m[0] * cx + m[1] * cy + m[2] * cz + m[3] + ZeroPadding(m, 12) + T(0) * ((e.dx + e.dy) + (e.dz + e.dw));
   const T my = m[4] * cx + m[5] * cy + m[6] * cz + m[7];
@@ -472,7 +507,7 @@ RIGSOLVE_KERNEL_INLINE void Apply(const Affine<T>& a, B* __restrict blk, int v) 
 // Step 3 for one block: blended entries -> affine map -> positions and normals, vectorised across the
 // block's lanes. Its own (not inlined) function, so that the loop keeps its constant trip count: inlined
 // into Skin(), GCC 12 lost it and added epilogue and scalar copies of the loop.
-template <typename T, int kMethod, bool kNormals, int K>
+template <typename T, int kMethod, bool kNormals, int K, bool kIdentityS>
 __attribute__((noinline)) void TransformBlock(Block<T, K>* __restrict blk) {
   if constexpr (kMethod == kLbs) {
     for (int v = 0; v < kB; ++v) Apply<T, kNormals>(FromLinearEntry(blk->lin[v]), blk, v);
@@ -483,11 +518,12 @@ __attribute__((noinline)) void TransformBlock(Block<T, K>* __restrict blk) {
       const Qd<T> qd = AlignRigid(blk, v);
       Affine<T> a;
       if constexpr (kMethod == kDqs) {
-        a = FromDqsEntry(qd, blk->str[v], blk->s22[v]);
+        a = FromDqsEntry<T, kIdentityS>(qd, blk->str[v], blk->s22[v]);
       } else if constexpr (kMethod == kCor) {
-        a = FromCorEntries(qd, blk->str[v], blk->s22[v], blk->lin[v], blk->cx[v], blk->cy[v], blk->cz[v]);
+        a = FromCorEntries<T, kIdentityS>(qd, blk->str[v], blk->s22[v], blk->lin[v], blk->cx[v], blk->cy[v],
+                                          blk->cz[v]);
       } else {
-        a = Mix(FromLinearEntry(blk->lin[v]), FromDqsEntry(qd, blk->str[v], blk->s22[v]), blk->al[v]);
+        a = Mix(FromLinearEntry(blk->lin[v]), FromDqsEntry<T, kIdentityS>(qd, blk->str[v], blk->s22[v]), blk->al[v]);
       }
       StoreAffine(a, blk, v);
     }
@@ -495,8 +531,8 @@ __attribute__((noinline)) void TransformBlock(Block<T, K>* __restrict blk) {
   }
 }
 
-template <typename T, int kMethod, bool kNormals, int K>
-void Skin(const KernelArgs<T>& args) {
+template <typename T, int kMethod, bool kNormals, int K, bool kIdentityS>
+void SkinRange(const KernelArgs<T>& args) {
   Block<T, kMethod == kLbs ? 1 : K> blk;
   const uint32_t nj = args.num_joints;
   for (size_t first = args.begin; first < args.end; first += kB) {
@@ -515,7 +551,7 @@ void Skin(const KernelArgs<T>& args) {
       const float* wi = At<float>(args.wgt, first + v, args.wgt_s);
       if constexpr (kMethod != kDqs) BlendLinear<T, K>(args.linear, nj, ji, wi, blk.lin[v]);
       if constexpr (kMethod != kLbs) {
-        BlendRigid<T, kMethod, K>(args.rigid, nj, ji, wi, &blk, v);
+        BlendRigid<T, kMethod, K, kIdentityS>(args.rigid, nj, ji, wi, &blk, v);
       }
     }
     for (int v = n; v < kB; ++v) {  // padding lanes: zero linear entries, identity rigid ones
@@ -523,11 +559,24 @@ void Skin(const KernelArgs<T>& args) {
       for (int c = 0; c < kL; ++c) blk.lin[v][c] = T(0);
     }
     // 3. Transform, vectorised across the block's vertices.
-    TransformBlock<T, kMethod, kNormals>(&blk);
+    TransformBlock<T, kMethod, kNormals, (kMethod == kLbs ? 1 : K), kIdentityS>(&blk);
     // 4. Store.
     StoreVec3<T>(args.opos, args.opos_s, args.opos_c, first, n, blk.ox, blk.oy, blk.oz);
     if constexpr (kNormals) StoreVec3<T>(args.onrm, args.onrm_s, args.onrm_c, first, n, blk.onx, blk.ony, blk.onz);
   }
+}
+
+// The kernel of a table entry: DQS, CoR and blend take the identity-stretch variant when the palette
+// allows it (one branch per call).
+template <typename T, int kMethod, bool kNormals, int K>
+void Skin(const KernelArgs<T>& args) {
+  if constexpr (kMethod != kLbs) {
+    if (args.identity_stretch) {
+      SkinRange<T, kMethod, kNormals, K, true>(args);
+      return;
+    }
+  }
+  SkinRange<T, kMethod, kNormals, K, false>(args);
 }
 
 template <typename T, int kMethod, bool kNormals>

@@ -105,3 +105,41 @@ def test_ctrl_c_stops_the_loop():
     with pytest.raises(KeyboardInterrupt):
         rigsolve._rigsolve._callback_loop(1000, interrupt, sleep_seconds=0.001)
     assert len(calls) < 10
+
+
+# ---- Solver keyword defaults: the stub's equal the C++ option structs' -----------------------------------
+
+
+def stub_keyword_defaults(qualname):
+    """{name: default} of the keyword-only parameters of a function or Class.method in the stub."""
+    stub = pathlib.Path(rigsolve.__file__).with_name("__init__.pyi")
+    scope = ast.parse(stub.read_text()).body
+    *outer, name = qualname.split(".")
+    for part in outer:
+        scope = next(n for n in scope if isinstance(n, ast.ClassDef) and n.name == part).body
+    fn = next(n for n in scope if isinstance(n, ast.FunctionDef) and n.name == name)
+    return {a.arg: ast.literal_eval(d) for a, d in zip(fn.args.kwonlyargs, fn.args.kw_defaults)}
+
+
+@pytest.mark.parametrize("qualname, options", [
+    ("IkSolver.__init__", "ik_solver"),
+    ("solve_ccd", "ccd"),
+    ("solve_fabrik", "fabrik"),
+    ("PoseFitter.__init__", "pose_fit"),
+    ("fit_weights", "weight_fit"),
+    ("fit_transforms", "transform_fit"),
+    ("decompose", "decompose"),
+])
+def test_stub_keyword_defaults_are_the_cpp_defaults(qualname, options):
+    assert stub_keyword_defaults(qualname) == rigsolve.default_options(options)
+
+
+def test_solver_docstrings_list_every_option_with_its_default():
+    for obj, options in [(rigsolve.IkSolver, "ik_solver"), (rigsolve.solve_ccd, "ccd"),
+                         (rigsolve.solve_fabrik, "fabrik"), (rigsolve.PoseFitter, "pose_fit"),
+                         (rigsolve.fit_weights, "weight_fit"), (rigsolve.fit_transforms, "transform_fit"),
+                         (rigsolve.decompose, "decompose")]:
+        for name, default in rigsolve.default_options(options).items():
+            assert f"{name} (" in obj.__doc__, f"{obj.__name__}: option {name} undocumented"
+            if default is not None:
+                assert f"default {default!r}" in obj.__doc__, f"{obj.__name__}: {name}'s default not shown"

@@ -223,14 +223,25 @@ constexpr double Tolerance() {
   return sizeof(T) == 4 ? 2e-5 : 1e-11;
 }
 
+// J rigid skinning matrices (no scale or shear): the palette's identity-stretch fast path.
+std::vector<Affine3<double>> RandomRigidSkinning(std::mt19937& rng, int num_joints) {
+  std::vector<Affine3<double>> m(num_joints);
+  for (int j = 0; j < num_joints; ++j) m[j] = testing::RandomRigid(rng).ToAffine();
+  return m;
+}
+
+// rigid: every joint rigid, so DQS / CoR / blend skip the stretch blend (identity_stretch()); else
+// rigid, scaled and singular joints mixed, so that they carry it.
 template <typename T>
-void ExpectKernelMatchesTemplates() {
+void ExpectKernelMatchesTemplates(bool rigid) {
   IsaGuard guard;
   std::mt19937 rng(20240613);
   const int num_joints = 12;
-  const std::vector<Affine3<double>> skinning = RandomSkinning(rng, num_joints);
+  const std::vector<Affine3<double>> skinning =
+      rigid ? RandomRigidSkinning(rng, num_joints) : RandomSkinning(rng, num_joints);
   SkinningPalette<T> palette(num_joints);
   ASSERT_TRUE(palette.Update(skinning).ok());
+  ASSERT_EQ(palette.identity_stretch(), rigid);
   const int num_vertices = 77;  // three blocks, the last partial
   for (int k = 1; k <= kMaxJobInfluences; ++k) {
     const Mesh mesh = RandomMesh(rng, num_vertices, k, num_joints);
@@ -262,8 +273,86 @@ void ExpectKernelMatchesTemplates() {
   }
 }
 
-TEST(SkinningJobResult, FloatMatchesTemplatesOnEveryPath) { ExpectKernelMatchesTemplates<float>(); }
-TEST(SkinningJobResult, DoubleMatchesTemplatesOnEveryPath) { ExpectKernelMatchesTemplates<double>(); }
+TEST(SkinningJobResult, FloatMatchesTemplatesOnEveryPath) { ExpectKernelMatchesTemplates<float>(false); }
+TEST(SkinningJobResult, DoubleMatchesTemplatesOnEveryPath) { ExpectKernelMatchesTemplates<double>(false); }
+TEST(SkinningJobResult, FloatRigidPaletteMatchesTemplatesOnEveryPath) { ExpectKernelMatchesTemplates<float>(true); }
+TEST(SkinningJobResult, DoubleRigidPaletteMatchesTemplatesOnEveryPath) { ExpectKernelMatchesTemplates<double>(true); }
+
+// identity_stretch(): set by an Update() with kAll whose every stretch is (within a few ulp) the identity,
+// cleared by any scaled joint, by kLinear and by a failed Update(); carried by copies and moves.
+TEST(SkinningJobResult, PaletteDetectsIdentityStretch) {
+  std::mt19937 rng(11);
+  const int num_joints = 7;
+  std::vector<Affine3<double>> skinning = RandomRigidSkinning(rng, num_joints);
+  SkinningPaletteF palette(num_joints);
+  ASSERT_TRUE(palette.Update(skinning).ok());
+  EXPECT_TRUE(palette.identity_stretch());
+  for (int j = 0; j < num_joints; ++j) {  // rounding of the split snapped to exactly I
+    const float* s = palette.rigid_data() + j * SkinningPaletteF::kRigidEntry;
+    for (int c = 0; c < 9; ++c) EXPECT_EQ(s[c], c % 4 == 0 ? 1.0f : 0.0f) << "joint " << j << " entry " << c;
+  }
+  SkinningPaletteF copy = palette;
+  EXPECT_TRUE(copy.identity_stretch());
+  SkinningPaletteF moved = std::move(copy);
+  EXPECT_TRUE(moved.identity_stretch());
+  EXPECT_FALSE(copy.identity_stretch());  // NOLINT(bugprone-use-after-move): moved-from is empty
+  SkinningPaletteD palette_d(num_joints);
+  ASSERT_TRUE(palette_d.Update(skinning).ok());
+  EXPECT_TRUE(palette_d.identity_stretch());
+  ASSERT_TRUE(palette.Update(skinning, PaletteContents::kLinear).ok());
+  EXPECT_FALSE(palette.identity_stretch());
+  Transform<double> scaled = testing::RandomRigid(rng);
+  scaled.scale = Vector3d(1, 1, 1.001);
+  skinning[3] = scaled.ToAffine();
+  ASSERT_TRUE(palette.Update(skinning).ok());
+  EXPECT_FALSE(palette.identity_stretch());
+  skinning[3] = Affine3<double>::Identity();
+  ASSERT_TRUE(palette.Update(skinning).ok());
+  EXPECT_TRUE(palette.identity_stretch());
+  EXPECT_FALSE(palette.Update(std::vector<Affine3<double>>(num_joints - 1)).ok());
+  EXPECT_FALSE(palette.identity_stretch());
+}
+
+// The identity-stretch fast path gives the values the full stretch blend gives. Two palettes with the same
+// rigid joints, the second with one extra scaled joint that no vertex uses (so it takes the full path):
+// equal results (== : up to the sign of zero) on every path, also with weights that do not sum to one
+// (the blended stretch is then (Σ w_i) I) and with all-zero weights.
+TEST(SkinningJobResult, IdentityStretchFastPathEqualsFullBlend) {
+  IsaGuard guard;
+  std::mt19937 rng(5);
+  const int num_joints = 9;
+  std::vector<Affine3<double>> skinning = RandomRigidSkinning(rng, num_joints);
+  SkinningPaletteF rigid(num_joints), full(num_joints + 1);
+  ASSERT_TRUE(rigid.Update(skinning).ok());
+  Transform<double> scaled = testing::RandomLocal(rng, true);
+  skinning.push_back(scaled.ToAffine());
+  ASSERT_TRUE(full.Update(skinning).ok());
+  ASSERT_TRUE(rigid.identity_stretch());
+  ASSERT_FALSE(full.identity_stretch());
+  for (int k : {1, 3, 4, 8}) {
+    Mesh mesh = RandomMesh(rng, 70, k, num_joints);
+    for (int v = 0; v < mesh.num_vertices; ++v) {
+      for (int i = 0; i < k; ++i) {
+        float& w = mesh.weights[v * Mesh::kStride + i];
+        w = v % 5 == 0 ? 0.0f : v % 5 == 1 ? 1.7f * w : w;  // all zero, scaled up, as given
+      }
+    }
+    for (SkinningMethod method : kAllMethods) {
+      for (SkinningIsa isa : SupportedIsas()) {
+        ASSERT_TRUE(internal::SetIsaOverride(isa));
+        Buffers<float> a = MakeBuffers<float>(mesh, Layout::kPacked), b = MakeBuffers<float>(mesh, Layout::kPacked);
+        ASSERT_TRUE(MakeJob(method, rigid, mesh, a, true).Run().ok());
+        ASSERT_TRUE(MakeJob(method, full, mesh, b, true).Run().ok());
+        for (int v = 0; v < mesh.num_vertices; ++v) {
+          EXPECT_EQ(Read(a.opos, v), Read(b.opos, v)) << SkinningMethodName(method) << " k=" << k << " v=" << v
+                                                      << " " << internal::SkinningIsaName(isa);
+          EXPECT_EQ(Read(a.onrm, v), Read(b.onrm, v)) << SkinningMethodName(method) << " k=" << k << " v=" << v
+                                                      << " " << internal::SkinningIsaName(isa);
+        }
+      }
+    }
+  }
+}
 
 TEST(SkinningJobResult, ReportsThePathsItRuns) {
   IsaGuard guard;

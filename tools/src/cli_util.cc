@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <stdexcept>
 #include <iostream>
 
 namespace rigsolve::cli {
@@ -87,27 +88,46 @@ std::string FramePath(const std::string& path, int frame) {
   return path.substr(0, path.size() - ext.size()) + suffix + path.substr(path.size() - ext.size());
 }
 
-Status WriteObj(const std::string& path, const std::vector<Points3d>& positions,
-                const std::vector<std::vector<uint32_t>>& indices) {
-  FILE* f = std::fopen(path.c_str(), "w");
-  if (!f) return IoError(path + ": cannot open for writing: " + std::strerror(errno));
-  std::fprintf(f, "# rigsolve pose\n");
-  for (const Points3d& p : positions) {
-    for (Eigen::Index v = 0; v < p.rows(); ++v) std::fprintf(f, "v %.9g %.9g %.9g\n", p(v, 0), p(v, 1), p(v, 2));
-  }
-  size_t base = 1;
-  for (size_t part = 0; part < positions.size(); ++part) {
-    const auto& idx = indices[part];
-    const size_t corners = idx.empty() ? static_cast<size_t>(positions[part].rows()) / 3 * 3 : idx.size();
-    for (size_t c = 0; c + 2 < corners; c += 3) {
-      auto at = [&](size_t i) { return base + (idx.empty() ? i : idx[i]); };
-      std::fprintf(f, "f %zu %zu %zu\n", at(c), at(c + 1), at(c + 2));
+// One CSV line into fields (RFC 4180 quoting, no embedded newlines); surrounding spaces trimmed.
+std::vector<std::string> SplitCsv(const std::string& line) {
+  std::vector<std::string> fields(1);
+  bool quoted = false;
+  for (size_t i = 0; i < line.size(); ++i) {
+    const char c = line[i];
+    if (quoted) {
+      if (c == '"' && i + 1 < line.size() && line[i + 1] == '"') {
+        fields.back() += '"';
+        ++i;
+      } else if (c == '"') {
+        quoted = false;
+      } else {
+        fields.back() += c;
+      }
+    } else if (c == '"') {
+      quoted = true;
+    } else if (c == ',') {
+      fields.emplace_back();
+    } else if (c != '\r') {
+      fields.back() += c;
     }
-    base += positions[part].rows();
   }
-  const bool ok = std::ferror(f) == 0;
-  if (std::fclose(f) != 0 || !ok) return IoError(path + ": write failed");
-  return Status::Ok();
+  for (std::string& f : fields) {
+    const size_t b = f.find_first_not_of(" \t"), e = f.find_last_not_of(" \t");
+    f = b == std::string::npos ? "" : f.substr(b, e - b + 1);
+  }
+  return fields;
+}
+
+
+Result<double> ParseNumber(const std::string& text, const std::string& where) {
+  try {
+    size_t used = 0;
+    const double v = std::stod(text, &used);
+    if (used != text.size() || !std::isfinite(v)) throw std::invalid_argument(text);
+    return v;
+  } catch (const std::exception&) {
+    return InvalidArgument(where + ": '" + text + "' is not a finite number");
+  }
 }
 
 }  // namespace rigsolve::cli

@@ -1,4 +1,4 @@
-// Helpers shared by the subcommands: safe output files, argument parsing, OBJ writing.
+// Helpers shared by the subcommands: safe output files, argument parsing. (OBJ writing: rigsolve/io/obj.h.)
 #pragma once
 
 #include <functional>
@@ -28,9 +28,9 @@ Result<std::vector<double>> ParseTimeRange(const std::string& text);
 std::string FramePath(const std::string& path, int frame);
 std::string Extension(const std::string& path);  // lower case, with the dot; "" when none
 
-// OBJ text: "v x y z" (%.9g) for every vertex of every part in order, then "f" lines (1-based) for the
-// parts' triangles. `indices[i]` may be empty (non-indexed triangles: consecutive vertex triples).
-Status WriteObj(const std::string& path, const std::vector<Points3d>& positions,
-                const std::vector<std::vector<uint32_t>>& indices);
+// One CSV line into fields (RFC 4180 quoting, no embedded newlines); surrounding spaces trimmed.
+std::vector<std::string> SplitCsv(const std::string& line);
+// One finite number; the error names `where`.
+Result<double> ParseNumber(const std::string& text, const std::string& where);
 
 }  // namespace rigsolve::cli

@@ -4,6 +4,8 @@
 #include "cli_util.h"
 #include "commands.h"
 #include "posing.h"
+#include "rigsolve/io/mesh_sequence.h"
+#include "rigsolve/io/obj.h"
 
 namespace rigsolve::cli {
 int RunPose(const PoseOptions& options) {
@@ -38,13 +40,21 @@ int RunPose(const PoseOptions& options) {
   if (!method.ok()) return Fail(method.status().message());
   Result<PosableDocument> posable = PreparePosing(*doc, *method);
   if (!posable.ok()) return Fail(options.file + ": " + posable.status().message());
+  // OBJ faces: every primitive's triangles, non-indexed ones spelled out (the vertex order is
+  // GatherSkinnedMeshes' for a single-skin document; see io/mesh_sequence.h).
+  ObjWriteOptions obj_options;
+  obj_options.comment = "rigsolve pose";
+  std::vector<std::vector<uint32_t>> corners;
+  for (const Mesh& mesh : doc->meshes) {
+    for (const MeshPrimitive& prim : mesh.primitives) corners.push_back(TriangleCorners(prim));
+  }
   for (size_t i = 0; i < times.size(); ++i) {
     Result<PosedPrimitives> posed = PoseAt(*posable, animation, times[i]);
     if (!posed.ok()) return Fail(options.file + ": " + posed.status().message());
     if (options.volume) PrintVolumeChanges(*doc, *posed, times[i]);
     const std::string path = range ? FramePath(options.output, static_cast<int>(i)) : options.output;
     Status s = WriteFileAtomically(path, {options.file}, [&](const std::string& temp) {
-      if (ext == ".obj") return WriteObj(temp, posed->positions, posed->indices);
+      if (ext == ".obj") return WriteObj(temp, posed->positions, corners, obj_options);
       return WriteGlb(temp, PosedDocument(*doc, *posed));
     });
     if (!s.ok()) return Fail(s.message());

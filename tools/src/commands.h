@@ -53,6 +53,59 @@ struct IkOptions {
 };
 int RunIk(const IkOptions& options);
 
+// rigsolve fit-pose (docs/fitting.md): skeleton poses from observed OBJ frames or markers.
+struct FitPoseOptions {
+  std::string file;                 // MODEL.glb (one skin)
+  std::string frames;               // 'DIR/*.obj' (mesh frames), or with --markers: O.csv observations
+  std::string markers;              // M.csv marker set (docs/fitting.md); empty: mesh frames
+  std::string method = "lbs";       // lbs | dqs
+  double fps = 30;
+  int window = 1;
+  double smoothness = 0;
+  double rest_weight = 0;
+  std::string robust = "none";      // none | huber:S | cauchy:S (metres)
+  std::string rig;                  // optional RIG.json (joint models and limits)
+  bool fit_translations = false;    // a local translation per free joint too
+  bool fit_scale = false;           // a uniform scale per free joint too
+  int max_iterations = 50;
+  int threads = 1;
+  std::string output;               // OUT.glb
+  std::string report;               // R.json, optional
+};
+int RunFitPose(const FitPoseOptions& options);
+
+// rigsolve fit-weights (docs/fitting.md): skinning weights from a skeleton's animation and OBJ frames.
+struct FitWeightsOptions {
+  std::string file;                 // MODEL.glb: skeleton + animation whose frame i matches OBJ i at --fps
+  std::string frames;               // 'DIR/*.obj'
+  std::string animation;            // index or name; empty: the first
+  std::string method = "lbs";       // lbs | dqs
+  double fps = 30;
+  int max_influences = 4;
+  double smooth = 0;
+  int threads = 1;
+  std::string output;               // OUT.glb
+  std::string report;               // R.json, optional
+};
+int RunFitWeights(const FitWeightsOptions& options);
+
+// rigsolve decompose (docs/fitting.md): bones, weights and a skeleton from a mesh sequence alone.
+struct DecomposeOptions {
+  std::string rest;                 // REST.obj
+  std::string frames;               // 'DIR/*.obj'
+  int bones = 0;                    // > 0
+  bool hierarchy = false;           // infer a joint tree and re-fit with it as a constraint
+  std::string method = "lbs";       // lbs | dqs
+  int max_influences = 4;
+  int max_iterations = 30;
+  double fps = 30;
+  uint64_t seed = 0;
+  int threads = 1;
+  std::string output;               // OUT.glb
+  std::string report;               // R.json, optional
+};
+int RunDecompose(const DecomposeOptions& options);
+
 struct DemoOptions {
   std::string out_dir = "rigsolve-demo";
 };

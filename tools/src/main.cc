@@ -57,6 +57,56 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"ceres", "ccd", "fabrik"}))->capture_default_str();
   ik_cmd->add_flag("--ceres-problem", ik.ceres_problem, "Solve through a ceres::Problem (reference backend) instead of the built-in solver");
 
+  FitPoseOptions fit_pose;
+  CLI::App* fit_pose_cmd = app.add_subcommand("fit-pose", "Fit skeleton poses to observed OBJ frames or markers (docs/fitting.md)");
+  fit_pose_cmd->add_option("file", fit_pose.file, ".gltf or .glb file with one skin")->required();
+  fit_pose_cmd->add_option("--frames", fit_pose.frames, "'DIR/*.obj' frames in the model's vertex order; with --markers: O.csv observations")->required();
+  fit_pose_cmd->add_option("--markers", fit_pose.markers, "M.csv marker set: name,attach,target,x,y,z");
+  fit_pose_cmd->add_option("--method", fit_pose.method, "Skinning method")->check(CLI::IsMember({"lbs", "dqs"}))->capture_default_str();
+  fit_pose_cmd->add_option("--fps", fit_pose.fps, "Frame i is written at time i / fps")->check(CLI::PositiveNumber)->capture_default_str();
+  fit_pose_cmd->add_option("--window", fit_pose.window, "Frames solved jointly")->check(CLI::PositiveNumber)->capture_default_str();
+  fit_pose_cmd->add_option("--smoothness", fit_pose.smoothness, "Weight pulling neighbouring frames' parameters together")
+      ->check(CLI::NonNegativeNumber)->capture_default_str();
+  fit_pose_cmd->add_option("--rest-weight", fit_pose.rest_weight, "Weight pulling parameters towards the rest pose")
+      ->check(CLI::NonNegativeNumber)->capture_default_str();
+  fit_pose_cmd->add_option("--robust", fit_pose.robust, "none, huber:SCALE or cauchy:SCALE (metres)")->capture_default_str();
+  fit_pose_cmd->add_option("--rig", fit_pose.rig, "IK rig description RIG.json: joint models and limits (docs/ik-rig.md)");
+  fit_pose_cmd->add_flag("--fit-translations", fit_pose.fit_translations, "Also fit each free joint's local translation");
+  fit_pose_cmd->add_flag("--fit-scale", fit_pose.fit_scale, "Also fit each free joint's uniform scale");
+  fit_pose_cmd->add_option("--max-iterations", fit_pose.max_iterations, "Iterations per window")->check(CLI::PositiveNumber)->capture_default_str();
+  fit_pose_cmd->add_option("--threads", fit_pose.threads, "Threads")->check(CLI::PositiveNumber)->capture_default_str();
+  fit_pose_cmd->add_option("-o,--output", fit_pose.output, "OUT.glb: the model with the fitted animation")->required();
+  fit_pose_cmd->add_option("--report", fit_pose.report, "R.json: per-frame errors, status, iterations, time");
+
+  FitWeightsOptions fit_weights;
+  CLI::App* fit_weights_cmd = app.add_subcommand("fit-weights", "Fit skinning weights to observed OBJ frames of an animated model (docs/fitting.md)");
+  fit_weights_cmd->add_option("file", fit_weights.file, ".gltf or .glb file with one skin and an animation")->required();
+  fit_weights_cmd->add_option("--frames", fit_weights.frames, "'DIR/*.obj' frames; frame i matches the animation at i / fps")->required();
+  fit_weights_cmd->add_option("--animation", fit_weights.animation, "Animation index or name (default: the first)");
+  fit_weights_cmd->add_option("--method", fit_weights.method, "Skinning method")->check(CLI::IsMember({"lbs", "dqs"}))->capture_default_str();
+  fit_weights_cmd->add_option("--fps", fit_weights.fps, "Frames per second of the OBJ sequence")->check(CLI::PositiveNumber)->capture_default_str();
+  fit_weights_cmd->add_option("--max-influences", fit_weights.max_influences, "Influences per vertex")->check(CLI::Range(1, 8))->capture_default_str();
+  fit_weights_cmd->add_option("--smooth", fit_weights.smooth, "Laplacian smoothness weight")->check(CLI::NonNegativeNumber)->capture_default_str();
+  fit_weights_cmd->add_option("--threads", fit_weights.threads, "Threads")->check(CLI::PositiveNumber)->capture_default_str();
+  fit_weights_cmd->add_option("-o,--output", fit_weights.output, "OUT.glb: the model with the fitted weights")->required();
+  fit_weights_cmd->add_option("--report", fit_weights.report, "R.json: RMSE, per-vertex error, timings");
+
+  DecomposeOptions decompose;
+  CLI::App* decompose_cmd = app.add_subcommand("decompose", "Decompose a mesh sequence into bones, weights and (with --hierarchy) a skeleton");
+  decompose_cmd->add_option("--rest", decompose.rest, "REST.obj")->required();
+  decompose_cmd->add_option("--frames", decompose.frames, "'DIR/*.obj' frames in REST.obj's vertex order")->required();
+  decompose_cmd->add_option("--bones", decompose.bones, "Number of bones")->required()->check(CLI::PositiveNumber);
+  decompose_cmd->add_flag("--hierarchy", decompose.hierarchy, "Infer a joint hierarchy and re-fit with it as a constraint");
+  decompose_cmd->add_option("--method", decompose.method, "Skinning method")->check(CLI::IsMember({"lbs", "dqs"}))->capture_default_str();
+  decompose_cmd->add_option("--max-influences", decompose.max_influences, "Influences per vertex")->check(CLI::Range(1, 8))->capture_default_str();
+  decompose_cmd->add_option("--max-iterations", decompose.max_iterations, "Alternations of the weight and transform fits")
+      ->check(CLI::PositiveNumber)->capture_default_str();
+  decompose_cmd->add_option("--fps", decompose.fps, "Frame i is written at time i / fps")->check(CLI::PositiveNumber)->capture_default_str();
+  decompose_cmd->add_option("--seed", decompose.seed, "Seed of the initial clustering")->capture_default_str();
+  decompose_cmd->add_option("--threads", decompose.threads, "Threads")->check(CLI::PositiveNumber)->capture_default_str();
+  decompose_cmd->add_option("-o,--output", decompose.output, "OUT.glb: skeleton, weights and animation")->required();
+  decompose_cmd->add_option("--report", decompose.report, "R.json: per-iteration RMSE, per-vertex error, joint drift, timings");
+
   DemoOptions demo;
   CLI::App* demo_cmd = app.add_subcommand("demo", "Generate a skinned character, pose it and write .glb files");
   demo_cmd->add_option("-o,--out-dir", demo.out_dir, "Folder for the output files")->capture_default_str();
@@ -74,6 +124,9 @@ int main(int argc, char** argv) {
   if (*convert_cmd) return RunConvert(convert);
   if (*skin_weights_cmd) return RunSkinWeights(skin_weights);
   if (*ik_cmd) return RunIk(ik);
+  if (*fit_pose_cmd) return RunFitPose(fit_pose);
+  if (*fit_weights_cmd) return RunFitWeights(fit_weights);
+  if (*decompose_cmd) return RunDecompose(decompose);
   if (*demo_cmd) return RunDemo(demo);
   return 2;
 }

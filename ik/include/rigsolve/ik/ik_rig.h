@@ -89,6 +89,7 @@ struct IkRigDesc {
   static IkRigDesc AllLocked(const Skeleton& skeleton);
 };
 
+// Immutable after Build: one rig may be shared, read-only, by solvers on any number of threads.
 class IkRig {
  public:
   // Fails (kInvalidArgument, naming the joint or effector) when: joints.size() differs from the

@@ -62,6 +62,19 @@
 // one found; note that reaching the regularised minimum along a curved null space can take many
 // iterations, so per-frame budgets and small weights go together.
 //
+// Temporal coherence. Warm-started every frame with previous_weight > 0, the regularised solve moves
+// each frame's answer the least (in parameters) from the last one: a minimum-norm step in the null
+// space. Minimum-norm tracking is not cyclic: over a long path a redundant chain drifts along its null
+// space, and a chain with tight limits (the Franka-Panda-like arm's q4 and q6) drifts into them, loses
+// the target for some frames and then jumps to another branch. Limit avoidance (limit_avoidance_rate,
+// on by default) counters the drift: a parameter near a bound has its regularisation centre moved a
+// little towards the middle of its range, so that the regularised minimum slides along the null space
+// away from the bound, by at most limit_avoidance_rate of the half-range per frame; the unregularised
+// polish then only removes the small bias. Cold starts (rest, mid-range) and solves without
+// previous_weight are unchanged. It cannot undo a change of branch through a singularity (a wrist whose
+// axes align), after which the new branch may still run into a limit: with a pose target (a 1-D null
+// space) the Panda-like arm still jumps on some long random paths.
+//
 // Report (ik_target.h): per-target errors by EvaluateTargets (the one measure every solver reports);
 // status converged (every weighted target within tolerance: max errors <= position_tolerance,
 // orientation_tolerance, and the aim's up error), unreachable_best_effort (some attempt ended at a local
@@ -127,6 +140,14 @@ struct IkSolverOptions {
   double rest_weight = 0;
   double previous_weight = 0;
   bool polish = true;
+  // Joint-limit avoidance for warm starts (IkStart::kPose with previous_weight > 0; see above): a
+  // bounded parameter whose previous value lies in the outer limit_avoidance_margin (in (0, 1]) of its
+  // half-range has its previous-frame centre moved towards the middle by up to limit_avoidance_rate
+  // (in [0, 1]; 0 turns it off) times the half-range, growing linearly from 0 at the margin to the full
+  // amount at the bound. The solver then slides along the null space away from the limit, by at most
+  // about that much per frame (0.02 of the Panda's q1 half-range of 2.9 rad: 0.058 rad).
+  double limit_avoidance_rate = 0.02;
+  double limit_avoidance_margin = 0.6;
 
   // Levenberg-Marquardt, as in ceres::Solver::Options.
   // > 0; an attempt's first damping is the inverse. Ceres' default is 1e4 (nearly a Gauss-Newton first

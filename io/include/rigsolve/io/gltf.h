@@ -31,6 +31,8 @@
 // sampler input/output counts that disagree; more than `max_accessor_elements` in one accessor.
 // Weights that do not sum to one are *not* an error: they are counted in diagnostics (and the `pose`
 // command renormalises them with a warning).
+// Threads: the readers and writers keep no global state; they may run concurrently on distinct
+// documents (and share input bytes), with the same results as on one thread.
 #pragma once
 
 #include <cstdint>
@@ -49,6 +51,7 @@ namespace rigsolve {
 struct MeshPrimitive {
   Points3d positions;              // V x 3, bind-time model space
   Points3d normals;                // V x 3, or 0 rows when the file has none
+  Points3d colors;                 // V x 3 linear RGB in [0, 1] written as COLOR_0 (the reader leaves it empty)
   std::vector<uint32_t> indices;   // F x 3 triangle corners (empty for a non-indexed primitive)
   SkinWeights weights;             // V x k, skeleton joint indices; empty for a static mesh
   int influence_sets = 0;          // how many JOINTS_n/WEIGHTS_n pairs the file held

@@ -39,6 +39,7 @@ struct RawSkeleton {
   std::vector<RawJoint> joints;
 };
 
+// Immutable after Build: safe to share between threads.
 class Skeleton {
  public:
   // Validates and orders `raw`. Fails (kInvalidArgument, naming the joint) when: the list is empty or

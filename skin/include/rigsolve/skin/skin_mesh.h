@@ -42,7 +42,8 @@ struct SkinMeshInput {
 
 // Fails (kInvalidArgument) when rest or weights is null, counts disagree (weights, normals, centres,
 // blend), the weights fail Validate(J), a blend factor is outside [0, 1], or kCor has no centres.
-// `normals` is resized to 0 rows when there are no rest normals.
+// `normals` is resized to 0 rows when there are no rest normals. Safe to call concurrently with
+// distinct outputs (the inputs are only read).
 Status SkinMesh(const SkinMeshInput& input, Points3d* positions, Points3d* normals);
 
 }  // namespace rigsolve

@@ -61,8 +61,10 @@
 // checks a job's range on demand. Weights are not checked either: non-negative finite values expected.
 //
 // Threads. Run() is safe to call concurrently on jobs whose outputs are distinct (the palette and inputs
-// are only read). RunParallel() splits [begin, end) into ranges over a ParallelRunner; its results are
-// bitwise identical to Run() (each vertex is computed by the same instructions wherever its range falls).
+// are only read; a palette must not be Update()d while a job reads it). A ThreadPool may be shared by
+// threads (its ParallelFor calls run one at a time). RunParallel() splits [begin, end) into ranges
+// over a ParallelRunner; its results are bitwise identical to Run() (each vertex is computed by the
+// same instructions wherever its range falls).
 //
 // Speed. Kernels process blocks of 32 vertices: per vertex the k palette entries are blended with
 // whole-vector FMAs, then the block is transformed in structure-of-arrays loops the compiler vectorises
@@ -151,11 +153,20 @@ class SkinningPalette {
   bool ready() const { return ready_; }
   bool has_rigid() const { return ready_ && contents_ == PaletteContents::kAll; }
 
+  // Whether the last Update() (with kAll) found every joint's stretch S to be the identity: no joint
+  // scaled or sheared, the common case. A stretch within kIdentityStretchUlps × ε of the identity (largest
+  // entry of |S − I|, ε = T's machine epsilon; the split's rounding leaves rigid matrices a few ulp off)
+  // is stored as exactly I. The kernels then skip the stretch blend: with S_j = I for every joint,
+  // S_blend = (Σ w_i) I, so A = (Σ w_i) R(q) — the same values the full blend gives.
+  static constexpr int kIdentityStretchUlps = 8;
+  bool identity_stretch() const { return has_rigid() && identity_stretch_; }
+
   // Raw entries for the kernels, (J + 1) x kLinearEntry and (J + 1) x kRigidEntry, 64-byte aligned:
   //   linear: the 3x4 matrix row-major (m00 m01 m02 t0 m10 m11 m12 t1 m20 m21 m22 t2), then 4 zeros.
   //   rigid:  stretch S row-major (9), 7 zeros, rotation quaternion (x y z w), dual part (x y z w),
   //           8 zeros.
-  // (S is symmetric for det > 0 but not for singular matrices, see rigid_stretch.h: all 9 are kept.)
+  // (S is symmetric for det > 0 but not for singular matrices, see rigid_stretch.h: all 9 are kept;
+  // within kIdentityStretchUlps × ε of the identity it is stored as exactly I, see identity_stretch().)
   const T* linear_data() const { return linear_; }
   const T* rigid_data() const { return rigid_; }
 
@@ -167,6 +178,7 @@ class SkinningPalette {
   int num_joints_ = 0;
   bool ready_ = false;
   PaletteContents contents_ = PaletteContents::kLinear;
+  bool identity_stretch_ = false;
   std::unique_ptr<T, Free> storage_;
   T* linear_ = nullptr;
   T* rigid_ = nullptr;

@@ -59,6 +59,9 @@
 //   fail. These are counted in WeightInitSummary. Separate components are solved together (the matrix
 //   is block diagonal) and each is positive definite because each has a vertex with H_ii > 0. Δ and H
 //   scale alike, so the result does not depend on units.
+//
+// Threads: InitializeSkinWeights, BindBoneSegments and JointMask keep no state between calls; they may
+// run concurrently (on shared, unmodified inputs), and give the same result on any thread.
 #pragma once
 
 #include <cstdint>

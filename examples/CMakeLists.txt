@@ -1,0 +1,26 @@
+# C++ examples (owned by the examples work; each may register a CTest run).
+
+# Procedural animation (issue 4): a leg on uneven ground by two-bone IK, a tail following a moving target
+# by IkSolver, written as an animated .glb. Its CTest fails when the example's own checks fail (foot off
+# the ground, tail off its target, per-frame allocation); the validator check then reads the .glb.
+add_executable(procedural_animation procedural_animation.cc)
+target_link_libraries(procedural_animation PRIVATE rigsolve::ik rigsolve::io rigsolve::skin)
+
+if(RIGSOLVE_BUILD_TESTS)
+  # tests/ sets RIGSOLVE_TEST_OUTPUT in its own scope; the same folder here.
+  if(NOT DEFINED RIGSOLVE_TEST_OUTPUT)
+    set(RIGSOLVE_TEST_OUTPUT "${CMAKE_BINARY_DIR}/test_output")
+  endif()
+  add_test(NAME example_procedural_animation
+    COMMAND procedural_animation ${RIGSOLVE_TEST_OUTPUT}/examples/procedural_animation.glb)
+  set_tests_properties(example_procedural_animation PROPERTIES FIXTURES_REQUIRED glb_output LABELS example)
+endif()
+
+# Pose fitting (issue 5): noisy DQS frames of the sample character fitted back; fails when a frame's RMSE
+# is more than 10 % above the noise level.
+add_executable(fit_pose fit_pose.cc)
+target_link_libraries(fit_pose PRIVATE rigsolve::fitting rigsolve::io rigsolve::skin)
+if(RIGSOLVE_BUILD_TESTS)
+  add_test(NAME example_fit_pose COMMAND fit_pose ${RIGSOLVE_TEST_OUTPUT}/examples/fit_pose.glb)
+  set_tests_properties(example_fit_pose PROPERTIES FIXTURES_REQUIRED glb_output LABELS example)
+endif()

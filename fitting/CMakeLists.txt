@@ -1,0 +1,12 @@
+find_package(Ceres REQUIRED)
+rigsolve_add_module(fitting
+  SOURCES
+    src/pose_fit.cc
+    src/pose_fit_problem.cc
+    src/weight_fit.cc
+    src/weight_fit_qp.cc
+    src/transform_fit.cc
+    src/decompose.cc
+    src/decompose_hierarchy.cc
+  PUBLIC_DEPS rigsolve::ik rigsolve::skin rigsolve::rig
+  PRIVATE_DEPS Ceres::ceres Threads::Threads)

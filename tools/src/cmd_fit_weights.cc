@@ -1,0 +1,112 @@
+// rigsolve fit-weights MODEL.glb --frames 'DIR/*.obj' [--animation N|NAME] [--method lbs|dqs] [--fps 30]
+//   [--max-influences 4] [--smooth 1e-4] [--threads N] -o OUT.glb [--report R.json]
+//
+// Skinning weights (fitting/weight_fit.h) from the model's skeleton, its animation sampled at i / fps
+// for OBJ frame i, and the observed frames (in the vertex order `rigsolve pose -o OUT.obj` writes, see
+// io/mesh_sequence.h). Writes the model with the fitted weights (k > 4 as two JOINTS/WEIGHTS sets) and its
+// animation, so that `rigsolve pose OUT.glb --times 0:(F-1)/fps:1/fps` reproduces the frames.
+#include <chrono>
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include "cli_util.h"
+#include "commands.h"
+#include "fit_report.h"
+#include "posing.h"
+#include "rigsolve/fitting/weight_fit.h"
+#include "rigsolve/rig/fk.h"
+
+namespace rigsolve::cli {
+
+int RunFitWeights(const FitWeightsOptions& options) {
+  const auto start = std::chrono::steady_clock::now();
+  if (Extension(options.output) != ".glb") return Fail(options.output + ": the output must end in .glb");
+  Result<FitModel> model = LoadFitModel(options.file);
+  if (!model.ok()) return Fail(model.status().message());
+  const Skeleton& skeleton = model->skeleton();
+  Result<int> animation = FindAnimation(model->doc, options.animation);
+  if (!animation.ok()) return Fail(options.file + ": " + animation.status().message());
+  if (*animation < 0) return Fail(options.file + ": has no animation to match the frames with");
+  const int nv = static_cast<int>(model->mesh.rest.rows());
+  Result<MeshSequence> seq = LoadFrames(options.frames, nv);
+  if (!seq.ok()) return Fail(seq.status().message());
+  const int nf = static_cast<int>(seq->frames.size());
+  Result<SkinningMethod> method = ParseSkinningMethod(options.method);
+  if (!method.ok()) return Fail(method.status().message());
+
+  // Skinning matrices of the animation at i / fps.
+  std::vector<std::vector<Affine3<double>>> skinning(nf, std::vector<Affine3<double>>(skeleton.num_joints()));
+  std::vector<Affine3<double>> model_space(skeleton.num_joints());
+  for (int f = 0; f < nf; ++f) {
+    Pose pose = RestPose(skeleton);
+    SampleAnimation(model->doc.animations[*animation], skeleton, f / options.fps, &pose);
+    LocalToModel<double>(skeleton, pose.local, model_space);
+    SkinningMatrices<double>(skeleton, model_space, skinning[f]);
+  }
+
+  WeightFitProblem problem;
+  problem.rest = &model->mesh.rest;
+  problem.skinning = skinning;
+  problem.frames = seq->frames;
+  if (options.smooth > 0) problem.triangles = model->mesh.indices;
+  problem.initial = &model->mesh.weights;  // the file's weights: a start, and report.rmse_before
+  WeightFitOptions fit;
+  fit.method = *method;
+  fit.max_influences = options.max_influences;
+  fit.smoothness = options.smooth;
+  fit.num_threads = options.threads;
+  ProgressBar bar("fit-weights: vertices");
+  fit.progress = [&](double done) {
+    bar.Update(static_cast<int>(done * 1000), 1000);
+    return true;
+  };
+  SkinWeights weights;
+  WeightFitReport report;
+  if (Status s = FitWeights(problem, fit, &weights, &report); !s.ok()) return Fail(options.file + ": " + s.message());
+  bar.Update(1000, 1000, "done");
+  const double diagonal = report.bbox_diagonal > 0 ? report.bbox_diagonal : 1.0;
+  std::printf("fit-weights: %d vertices, %d frames, %s, rmse %.3g -> %.3g (%.3g of the diagonal), max %.3g, %s, %.2f s\n",
+              nv, nf, options.method.c_str(), report.rmse_before, report.rmse_after, report.rmse_after / diagonal,
+              report.max_error, WeightFitTerminationName(report.termination), report.time_seconds);
+
+  GltfDocument out = model->doc;
+  for (const SkinnedMeshSet::Part& part : model->mesh.parts) {
+    SkinWeights w = SkinWeights::Zeros(part.num_vertices, weights.influences);
+    for (int v = 0; v < part.num_vertices; ++v) {
+      for (int i = 0; i < weights.influences; ++i) {
+        w.joint(v, i) = weights.joint(part.first_vertex + v, i);
+        w.weight(v, i) = weights.weight(part.first_vertex + v, i);
+      }
+    }
+    MeshPrimitive& prim = out.meshes[part.mesh].primitives[part.primitive];
+    prim.weights = std::move(w);
+    // The error map: blue exact, red the worst vertex of the whole mesh.
+    prim.colors = ErrorColors(report.vertex_rmse).middleRows(part.first_vertex, part.num_vertices);
+    prim.influence_sets = (weights.influences + 3) / 4;
+  }
+  GltfWriteOptions write;
+  write.influence_sets = (weights.influences + 3) / 4;
+  std::vector<std::string> inputs = seq->files;
+  inputs.push_back(options.file);
+  if (Status s = WriteFileAtomically(options.output, inputs, [&](const std::string& temp) { return WriteGlb(temp, out, write); }); !s.ok()) {
+    return Fail(s.message());
+  }
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  if (!options.report.empty()) {
+    nlohmann::json json = {{"model", options.file}, {"frames", seq->files.size()}, {"vertices", nv},
+                           {"method", options.method}, {"max_influences", options.max_influences},
+                           {"smooth", options.smooth}, {"fps", options.fps}, {"diagonal", report.bbox_diagonal},
+                           {"rmse_before", report.rmse_before}, {"rmse", report.rmse_after},
+                           {"rmse_relative", report.rmse_after / diagonal}, {"max_error", report.max_error},
+                           {"termination", WeightFitTerminationName(report.termination)}, {"sweeps", report.sweeps},
+                           {"iterations", report.iterations}, {"degenerate_vertices", report.num_degenerate},
+                           {"pruned_vertices", report.num_pruned},
+                           {"timings", {{"fit_seconds", report.time_seconds}, {"total_seconds", seconds}}},
+                           {"vertex_rmse", report.vertex_rmse}};
+    if (Status s = WriteJsonReport(options.report, inputs, json); !s.ok()) return Fail(s.message());
+  }
+  return 0;
+}
+
+}  // namespace rigsolve::cli

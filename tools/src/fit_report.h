@@ -1,0 +1,51 @@
+// What the fitting commands (fit-pose, fit-weights, decompose) share: loading a one-skin model and its
+// observed frames, a progress bar on a terminal, and writing JSON reports atomically.
+#pragma once
+
+#include <nlohmann/json.hpp>
+
+#include <span>
+#include <string>
+#include <vector>
+
+#include "rigsolve/io/gltf.h"
+#include "rigsolve/io/mesh_sequence.h"
+#include "rigsolve/rig/status.h"
+
+namespace rigsolve::cli {
+
+// A model with exactly one skin, its skinned meshes gathered in the order fitting frames follow
+// (io/mesh_sequence.h: the vertex order `rigsolve pose -o OUT.obj` writes).
+struct FitModel {
+  GltfDocument doc;
+  SkinnedMeshSet mesh;
+  const Skeleton& skeleton() const { return doc.skins[0].skeleton; }
+};
+// Fails (message starting with the file) when the file cannot be read, has no skin, more than one
+// skin, or no mesh bound to it. Weights are renormalised (with one warning when some rows were not).
+Result<FitModel> LoadFitModel(const std::string& path);
+
+// The frames matching `pattern` (natural order), each with `vertices` rows; one line to stdout.
+Result<MeshSequence> LoadFrames(const std::string& pattern, int vertices);
+
+// "fit-pose: frame 12/40 [=====>    ]" on stderr, redrawn in place, only when stderr is a terminal.
+class ProgressBar {
+ public:
+  explicit ProgressBar(std::string label);
+  ~ProgressBar();  // ends the line
+  void Update(int done, int total, const std::string& detail = "");
+
+ private:
+  std::string label_;
+  bool enabled_ = false;
+  bool drawn_ = false;
+};
+
+// Per-vertex errors as colours for COLOR_0 (an error map a viewer shows): blue at 0, through green and
+// yellow, to red at `scale` and beyond (scale <= 0: the largest error).
+Points3d ErrorColors(std::span<const double> errors, double scale = 0);
+
+// Writes `json` (2-space indented) to `path` atomically, refusing to overwrite any of `inputs`.
+Status WriteJsonReport(const std::string& path, const std::vector<std::string>& inputs, const nlohmann::json& json);
+
+}  // namespace rigsolve::cli
