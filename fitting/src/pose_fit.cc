@@ -458,9 +458,7 @@ class WindowSolver {
     const double lambda = options_.smoothness_weight;
     double max_diag = 0;
     for (int f = 0; f < w_; ++f) max_diag = std::max(max_diag, h_[f].diagonal().maxCoeff());
-    // Directions the data barely sees (markers missing from a frame) get damping from this floor, so a
-    // nearly undamped warm start does not let rounding move them.
-    const double floor = 1e-4 * max_diag + 1e-300;
+    const double floor = 1e-8 * max_diag + 1e-300;
     const bool coupled = lambda > 0 && w_ > 1;
     s_inv_.resize(w_);
     c_.resize(w_);
