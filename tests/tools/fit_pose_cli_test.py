@@ -145,6 +145,10 @@ def main():
         f.write("name,attach,target,x,y,z\nm0,vertex,99999,,,\n")
     fails("marker vertex out of range", [model, "--markers", bad_markers, "--frames", obs, "-o", os.path.join(a.out, "x.glb")],
           "vertex 99999 is not in the model")
+    with open(bad_markers, "w") as f:
+        f.write("\ufeffname,attach,target\nm0,vertex,1\n")
+    fails("marker set with another header", [model, "--markers", bad_markers, "--frames", obs, "-o", os.path.join(a.out, "x.glb")],
+          "the header must be exactly name,attach,target,x,y,z, got name,attach,target")
     bad_obs = os.path.join(a.out, "bad_obs.csv")
     with open(bad_obs, "w") as f:
         f.write("frame,name,x,y,z\n0,nobody,1,2,3\n")

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <fstream>
 #include <stdexcept>
 #include <iostream>
 
@@ -118,6 +119,31 @@ std::vector<std::string> SplitCsv(const std::string& line) {
   return fields;
 }
 
+
+Result<std::vector<CsvRow>> ReadCsv(const std::string& path, const std::vector<std::string>& header) {
+  std::string want;
+  for (size_t i = 0; i < header.size(); ++i) want += (i ? "," : "") + header[i];
+  std::ifstream in(path);
+  if (!in) return NotFound(path + ": cannot open");
+  std::string line;
+  if (!std::getline(in, line)) return InvalidArgument(path + ": empty file (expected the header " + want + ")");
+  std::vector<std::string> got = SplitCsv(line);
+  if (!got.empty() && got[0].rfind("\xEF\xBB\xBF", 0) == 0) got[0] = got[0].substr(3);  // UTF-8 BOM
+  std::string joined;
+  for (size_t i = 0; i < got.size(); ++i) joined += (i ? "," : "") + got[i];
+  if (joined != want) return InvalidArgument(path + ":1: the header must be exactly " + want + ", got " + joined);
+  std::vector<CsvRow> rows;
+  for (int number = 2; std::getline(in, line); ++number) {
+    if (line.find_first_not_of(" \t\r") == std::string::npos) continue;  // blank line
+    CsvRow row{number, SplitCsv(line)};
+    if (row.fields.size() != header.size()) {
+      return InvalidArgument(path + ":" + std::to_string(number) + ": expected " + std::to_string(header.size()) +
+                             " fields, got " + std::to_string(row.fields.size()));
+    }
+    rows.push_back(std::move(row));
+  }
+  return rows;
+}
 
 Result<double> ParseNumber(const std::string& text, const std::string& where) {
   try {

@@ -30,6 +30,15 @@ std::string Extension(const std::string& path);  // lower case, with the dot; ""
 
 // One CSV line into fields (RFC 4180 quoting, no embedded newlines); surrounding spaces trimmed.
 std::vector<std::string> SplitCsv(const std::string& line);
+// A CSV file whose first line (a UTF-8 BOM allowed) must be exactly `header`: its rows with their file
+// line numbers, blank lines skipped. Fails naming the file and line: cannot open (kNotFound), empty,
+// another header, a row without header.size() fields (kInvalidArgument).
+struct CsvRow {
+  int line = 0;
+  std::vector<std::string> fields;
+};
+Result<std::vector<CsvRow>> ReadCsv(const std::string& path, const std::vector<std::string>& header);
+
 // One finite number; the error names `where`.
 Result<double> ParseNumber(const std::string& text, const std::string& where);
 

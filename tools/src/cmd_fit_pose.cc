@@ -28,30 +28,6 @@
 namespace rigsolve::cli {
 namespace {
 
-// Reads a CSV file with a required header into rows of fields; `number` is the file line of each row.
-struct CsvRow {
-  int line = 0;
-  std::vector<std::string> fields;
-};
-Result<std::vector<CsvRow>> ReadCsv(const std::string& path, const std::vector<std::string>& header) {
-  std::ifstream in(path);
-  if (!in) return IoError(path + ": cannot open");
-  std::string line, want;
-  for (const std::string& h : header) want += (want.empty() ? "" : ",") + h;
-  if (!std::getline(in, line) || SplitCsv(line) != header) return InvalidArgument(path + ": expected the header " + want);
-  std::vector<CsvRow> rows;
-  for (int number = 2; std::getline(in, line); ++number) {
-    if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
-    CsvRow row{number, SplitCsv(line)};
-    if (row.fields.size() != header.size()) {
-      return InvalidArgument(path + ":" + std::to_string(number) + ": " + std::to_string(row.fields.size()) + " fields, expected " +
-                             std::to_string(header.size()));
-    }
-    rows.push_back(std::move(row));
-  }
-  return rows;
-}
-
 Result<std::vector<Marker>> ReadMarkers(const std::string& path, const Skeleton& skeleton, int num_vertices) {
   Result<std::vector<CsvRow>> rows = ReadCsv(path, {"name", "attach", "target", "x", "y", "z"});
   if (!rows.ok()) return rows.status();

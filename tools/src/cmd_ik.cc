@@ -48,25 +48,15 @@ struct Problem {
   std::vector<IkTarget> targets;
 };
 
-constexpr const char* kHeader = "id,effector,px,py,pz,qx,qy,qz,qw,weight";
-
 Result<std::vector<Problem>> ReadProblems(const std::string& path, const IkRig& rig) {
-  std::ifstream in(path);
-  if (!in) return NotFound(path + ": cannot open the problems file");
-  std::string line;
-  if (!std::getline(in, line)) return InvalidArgument(path + ": empty file (expected the header " + std::string(kHeader) + ")");
-  std::vector<std::string> header = SplitCsv(line);
-  if (!header.empty() && header[0].rfind("\xEF\xBB\xBF", 0) == 0) header[0] = header[0].substr(3);  // UTF-8 BOM
-  std::string joined;
-  for (size_t i = 0; i < header.size(); ++i) joined += (i ? "," : "") + header[i];
-  if (joined != kHeader) return InvalidArgument(path + ":1: the header must be exactly " + std::string(kHeader) + ", got " + joined);
+  const std::vector<std::string> header = {"id", "effector", "px", "py", "pz", "qx", "qy", "qz", "qw", "weight"};
+  Result<std::vector<CsvRow>> rows = ReadCsv(path, header);
+  if (!rows.ok()) return rows.status();
   std::vector<Problem> problems;
   std::map<std::string, size_t> index;
-  for (int number = 2; std::getline(in, line); ++number) {
-    if (line.find_first_not_of(" \t\r") == std::string::npos) continue;  // blank line
-    const std::string where = path + ":" + std::to_string(number);
-    const std::vector<std::string> f = SplitCsv(line);
-    if (f.size() != 10) return InvalidArgument(where + ": expected 10 fields, got " + std::to_string(f.size()));
+  for (const CsvRow& row : *rows) {
+    const std::string where = path + ":" + std::to_string(row.line);
+    const std::vector<std::string>& f = row.fields;
     if (f[0].empty()) return InvalidArgument(where + ": empty id");
     const int e = rig.FindEffector(f[1]);
     if (e < 0) return InvalidArgument(where + ": effector '" + f[1] + "' is not in the rig");
