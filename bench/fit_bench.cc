@@ -85,13 +85,14 @@ const Scene* CesiumScene(SkinningMethod m) {
     w.Normalize();
     // CesiumMan's own walk, 30 fps, rotations and root translation (see tests/fitting/pose_fit_test.cc).
     const Skeleton& s = doc->skins[0].skeleton;
+    const int root = s.FindJoint("Skeleton_torso_joint_1");  // the weighted joints' common ancestor
     scene = std::make_unique<Scene>(Scene{s, doc->meshes[0].primitives[0].positions, w, {}});
     for (int f = 0; f < 31; ++f) {
       Pose p = RestPose(s);
       SampleAnimation(doc->animations[0], s, 0.1 + f / 30.0, &p);
       for (int j = 0; j < s.num_joints(); ++j) {
         p.local[j].scale = s.rest_local(j).scale;
-        if (j != 2) p.local[j].translation = s.rest_local(j).translation;  // 2: Skeleton_torso_joint_1, the root joint
+        if (j != root) p.local[j].translation = s.rest_local(j).translation;
       }
       scene->frames.push_back(Skin(s, scene->rest, w, p, m));
     }

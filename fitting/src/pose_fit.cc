@@ -378,7 +378,6 @@ class WindowSolver {
     const std::span<const double> rest = problem_.rest_params();
     const Eigen::Map<const Eigen::VectorXd> rest_v(rest.data(), n_);
     *cost = 0;
-    prev_ = prev;
     w_ = w;
     for (int f = 0; f < w; ++f) {
       const double* xf = x.data() + static_cast<size_t>(f) * n_;
@@ -530,7 +529,6 @@ class WindowSolver {
   // coupling_[f − 1] couples frames f − 1 and f (filled while eliminating).
   std::vector<Eigen::VectorXd> coupling_;
   Eigen::LLT<Eigen::MatrixXd> llt_;
-  const double* prev_ = nullptr;
   int w_ = 0;
   double rmse_stop_ = 0;
 };

@@ -59,19 +59,6 @@ struct PyDecomposeResult {
   DecomposeReport report;
 };
 
-// (n, 4, 4) float64 from affine maps, `lead` giving the leading dims (n = their product).
-py::array_t<double> Affines4x4(const std::vector<const Affine3<double>*>& m, std::vector<py::ssize_t> lead) {
-  lead.push_back(4);
-  lead.push_back(4);
-  py::array_t<double> out(lead);
-  double* p = out.mutable_data();
-  for (const Affine3<double>* a : m) {
-    for (int r = 0; r < 4; ++r) {
-      for (int c = 0; c < 4; ++c) *p++ = r < 3 ? a->matrix()(r, c) : (c == 3 ? 1.0 : 0.0);
-    }
-  }
-  return out;
-}
 
 PyDecomposeResult DecomposePy(const py::object& rest, const py::object& frames, const py::object& triangles,
                               const py::object& progress, const py::kwargs& kw) {
@@ -114,16 +101,9 @@ PyDecomposeResult DecomposePy(const py::object& rest, const py::object& frames, 
   const py::ssize_t k = result.weights.influences;
   out.joint_indices = AdoptArray<uint16_t>(std::move(result.weights.joints), {v, k});
   out.joint_weights = AdoptArray<float>(std::move(result.weights.weights), {v, k});
-  const py::ssize_t nf = static_cast<py::ssize_t>(result.transforms.size());
   const py::ssize_t nb = static_cast<py::ssize_t>(result.bone_rest.size());
-  std::vector<const Affine3<double>*> m;
-  for (const auto& frame : result.transforms) {
-    for (const Affine3<double>& a : frame) m.push_back(&a);
-  }
-  out.transforms = Affines4x4(m, {nf, nb});
-  m.clear();
-  for (const Affine3<double>& a : result.bone_rest) m.push_back(&a);
-  out.bone_rest = Affines4x4(m, {nb});
+  out.transforms = FrameAffinesToArray(result.transforms, nb);
+  out.bone_rest = AffinesToArray(result.bone_rest);
   if (result.skeleton.num_joints() == 0) {  // not built (decompose.h builds one in every stage it ends at)
     out.parents = py::none();
     out.skeleton = py::none();

@@ -91,20 +91,6 @@ std::vector<std::vector<Affine3<double>>> FrameAffines(const py::object& obj, co
   return out;
 }
 
-// (F, J, 4, 4) float64.
-py::array_t<double> FrameAffinesToArray(const std::vector<std::vector<Affine3<double>>>& m, py::ssize_t j) {
-  const py::ssize_t f = static_cast<py::ssize_t>(m.size());
-  py::array_t<double> out({f, j, py::ssize_t{4}, py::ssize_t{4}});
-  double* p = out.mutable_data();
-  for (const auto& frame : m) {
-    for (const Affine3<double>& a : frame) {
-      for (int r = 0; r < 4; ++r) {
-        for (int c = 0; c < 4; ++c) *p++ = r < 3 ? a.matrix()(r, c) : (c == 3 ? 1.0 : 0.0);
-      }
-    }
-  }
-  return out;
-}
 
 // (V, k) joint indices + weights as SkinWeights with V rows.
 SkinWeights WeightsToCpp(const py::object& joint_indices, const py::object& joint_weights, py::ssize_t v,

@@ -1,5 +1,5 @@
 // Conversions the fitting bindings share (bind_weight_fit.cc, bind_decompose.cc): rest meshes and frame
-// stacks in, per-element reports and stacks of affine maps out, and the "0 = every core" thread option.
+// stacks in, per-element reports and per-frame stacks of affine maps out, and the "0 = every core" thread option.
 #pragma once
 
 #include <algorithm>
@@ -32,6 +32,21 @@ inline std::vector<Points3d> FramePoints(const py::object& frames, py::ssize_t v
   std::vector<Points3d> out;
   out.reserve(all.shape(0));
   for (py::ssize_t f = 0; f < all.shape(0); ++f) out.emplace_back(Eigen::Map<const Points3d>(all.data() + f * v * 3, v, 3));
+  return out;
+}
+
+// (F, J, 4, 4) float64.
+inline py::array_t<double> FrameAffinesToArray(const std::vector<std::vector<Affine3<double>>>& m, py::ssize_t j) {
+  const py::ssize_t f = static_cast<py::ssize_t>(m.size());
+  py::array_t<double> out({f, j, py::ssize_t{4}, py::ssize_t{4}});
+  double* p = out.mutable_data();
+  for (const auto& frame : m) {
+    for (const Affine3<double>& a : frame) {
+      for (int r = 0; r < 4; ++r) {
+        for (int c = 0; c < 4; ++c) *p++ = r < 3 ? a.matrix()(r, c) : (c == 3 ? 1.0 : 0.0);
+      }
+    }
+  }
   return out;
 }
 
