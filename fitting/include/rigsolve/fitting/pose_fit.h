@@ -128,7 +128,8 @@ struct PoseFitOptions {
   // Levenberg-Marquardt's first damping is the inverse of the radius. A cold start (the first window,
   // from rest) is far from the answer: 1 saves rejected steps (a CesiumMan marker fit from rest: 14
   // iterations against 159 with 1e4). A window warm-started from the previous one (or the first window
-  // when poses are passed in) is close: 1e4 is nearly Gauss-Newton (8 iterations a frame against 16).
+  // when poses are passed in) is close: 1e4 is nearly Gauss-Newton (CesiumMan walk frames 1/6 s apart,
+  // with rmse_tolerance 0: 8 iterations a frame against 16 at 1).
   double initial_trust_region_radius = 1;
   double warm_start_trust_region_radius = 1e4;
   int threads = 1;  // >= 1
