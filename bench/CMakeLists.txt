@@ -38,3 +38,9 @@ add_executable(fit_bench fit_bench.cc)
 target_link_libraries(fit_bench PRIVATE rigsolve::fitting rigsolve::io benchmark::benchmark)
 target_include_directories(fit_bench PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 target_compile_definitions(fit_bench PRIVATE RIGSOLVE_GLTF_SAMPLES="${RIGSOLVE_GLTF_SAMPLES}")
+
+# Skinning decomposition (issue 6): the 4,000-vertex, 100-frame, 8-bone case and the scaling in vertices,
+# frames and bones, on the generated sequences of tests/common/generated_sequences.h.
+add_executable(decompose_bench decompose_bench.cc)
+target_link_libraries(decompose_bench PRIVATE rigsolve::fitting benchmark::benchmark)
+target_include_directories(decompose_bench PRIVATE ${PROJECT_SOURCE_DIR}/tests)

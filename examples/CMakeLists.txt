@@ -24,3 +24,15 @@ if(RIGSOLVE_BUILD_TESTS)
   add_test(NAME example_fit_pose COMMAND fit_pose ${RIGSOLVE_TEST_OUTPUT}/examples/fit_pose.glb)
   set_tests_properties(example_fit_pose PROPERTIES FIXTURES_REQUIRED glb_output LABELS example)
 endif()
+
+# Decomposition (issue 6): a mesh sequence in (OBJ frames; the CTest generates them from the sample
+# character), a rigged .glb and its JSON error report out; fails when the RMSE, or the .glb played back,
+# is above 0.1 % of the diagonal (see the top of decompose_sequence.cc).
+find_package(nlohmann_json REQUIRED)
+add_executable(decompose_sequence decompose_sequence.cc)
+target_link_libraries(decompose_sequence PRIVATE rigsolve::fitting rigsolve::io rigsolve::skin nlohmann_json::nlohmann_json)
+if(RIGSOLVE_BUILD_TESTS)
+  add_test(NAME example_decompose_sequence
+    COMMAND decompose_sequence --demo ${RIGSOLVE_TEST_OUTPUT}/examples/decompose_sequence)
+  set_tests_properties(example_decompose_sequence PROPERTIES FIXTURES_REQUIRED glb_output LABELS example)
+endif()

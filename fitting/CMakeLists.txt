@@ -1,4 +1,6 @@
 find_package(Ceres REQUIRED)
+# Nearest rest neighbours for the decomposition (Debian's libnanoflann-dev, header-only).
+find_package(nanoflann REQUIRED)
 rigsolve_add_module(fitting
   SOURCES
     src/pose_fit.cc
@@ -9,4 +11,4 @@ rigsolve_add_module(fitting
     src/decompose.cc
     src/decompose_hierarchy.cc
   PUBLIC_DEPS rigsolve::ik rigsolve::skin rigsolve::rig
-  PRIVATE_DEPS Ceres::ceres Threads::Threads)
+  PRIVATE_DEPS Ceres::ceres nanoflann::nanoflann Threads::Threads)

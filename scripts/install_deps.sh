@@ -6,7 +6,7 @@ cd "$(dirname "$0")/.."
 
 packages=(
   build-essential cmake ninja-build ccache git
-  libeigen3-dev libceres-dev libtinygltf-dev nlohmann-json3-dev libcli11-dev
+  libeigen3-dev libceres-dev libtinygltf-dev nlohmann-json3-dev libcli11-dev libnanoflann-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   python3 python3-numpy
   pybind11-dev python3-dev python3-pytest python3-matplotlib

@@ -11,9 +11,8 @@ the animation, fits the weights with rigsolve.fit_weights (LBS or DQS, --smoothn
 edges), prints the error, plots the RMSE per Gauss-Seidel sweep to a PNG (matplotlib, Agg backend), and
 writes the rig with the fitted weights as a .glb.
 
-The C++ report gives the RMSE before and after the fit, not per sweep, and the progress callback only
-the fraction done; the curve is therefore made by refitting with max_sweeps = 1, 2, ... (the sweeps are
-deterministic, so each refit's result is the full fit's state after that many sweeps). Without
+The curve is the input weights' RMSE (report.rmse_before) followed by report.sweep_rmse: the RMSE after
+the first (unsmoothed) pass and after each Gauss-Seidel sweep, the last being rmse_after. Without
 smoothing there are no sweeps: the plot shows before and after.
 
 --demo DIR writes rigsolve's generated sample character (DIR/rig.glb) and DQS-skinned frames of its
@@ -76,7 +75,6 @@ def main(argv=None):
     parser.add_argument("--method", choices=["lbs", "dqs"], default="lbs", help="skinning to fit (default lbs)")
     parser.add_argument("--max-influences", type=int, default=4, help="weights per vertex (default 4)")
     parser.add_argument("--smoothness", type=float, default=1e-4, help="Laplacian smoothing weight (default 1e-4)")
-    parser.add_argument("--plot-sweeps", type=int, default=10, help="most sweeps on the RMSE curve (default 10)")
     parser.add_argument("--threads", type=int, default=0, help="threads (default 0: every core)")
     parser.add_argument("--out", type=pathlib.Path, help="output .glb (default fitted.glb, or DIR/fitted.glb)")
     parser.add_argument("--plot", type=pathlib.Path, help="RMSE plot .png (default rmse.png, or DIR/rmse.png)")
@@ -131,14 +129,15 @@ def main(argv=None):
           f"({100 * report.rmse_after / report.bbox_diagonal:.3g}% of the {report.bbox_diagonal:.3g} m diagonal); "
           f"max error {report.max_error:.4g} m")
 
-    # The RMSE per sweep, by refitting with max_sweeps = 1, 2, ... (see the top of the file).
-    curve = [report.rmse_before]
+    # The RMSE per sweep from the report (see the top of the file).
+    sweep_rmse = report.sweep_rmse
+    if len(sweep_rmse) != report.sweeps + 1 or sweep_rmse[-1] != report.rmse_after:
+        print(f"error: sweep_rmse has {len(sweep_rmse)} entries for {report.sweeps} sweeps", file=sys.stderr)
+        return 1
+    curve = [report.rmse_before, *sweep_rmse]
     if report.sweeps > 0:
-        for s in range(1, min(report.sweeps, args.plot_sweeps) + 1):
-            curve.append(rigsolve.fit_weights(rest, skinning, frames, **options, max_sweeps=s)[2].rmse_after)
-        xlabel = "Gauss-Seidel sweep (0: input weights)"
+        xlabel = "0: input weights, 1: first pass, 1 + s: after Gauss-Seidel sweep s"
     else:
-        curve.append(report.rmse_after)
         xlabel = "0: input weights, 1: fitted"
     plot_rmse(plot, curve, xlabel)
     print(f"RMSE per sweep (m): {' '.join(f'{r:.4g}' for r in curve)}; plot: {plot}")

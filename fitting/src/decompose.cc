@@ -13,11 +13,14 @@
 
 #include <Eigen/Eigenvalues>
 #include <Eigen/SVD>
+#include <nanoflann.hpp>
 
+#include "anderson.h"
 #include "decompose_internal.h"
 #include "rigsolve/fitting/transform_fit.h"
 #include "rigsolve/fitting/weight_fit.h"
 #include "rigsolve/rig/fk.h"
+#include "rigsolve/skin/rigid_stretch.h"
 
 namespace rigsolve {
 namespace {
@@ -37,59 +40,22 @@ bool Finite(const Points3d& p) { return p.allFinite(); }
 
 // ---- Neighbourhoods ------------------------------------------------------------------------------------
 
-// The `k` nearest rest neighbours of every vertex (excluding itself), by a uniform grid.
+// The `k` nearest rest neighbours of every vertex (excluding itself), by a k-d tree (nanoflann).
 std::vector<std::vector<int>> NearestNeighbours(const Points3d& rest, int k) {
   const int n = static_cast<int>(rest.rows());
   std::vector<std::vector<int>> out(n);
   k = std::min(k, n - 1);
   if (k <= 0) return out;
-  const Vector3d lo = rest.colwise().minCoeff().transpose(), hi = rest.colwise().maxCoeff().transpose();
-  const Vector3d extent = (hi - lo).cwiseMax(1e-12);
-  // About two points per cell along the occupied volume.
-  const double cell = std::max(std::cbrt(extent.prod() * 2.0 / n), extent.maxCoeff() / 1024.0);
-  const Eigen::Vector3i dims = ((extent / cell).array().floor().cast<int>() + 1).matrix();
-  auto cell_of = [&](const Vector3d& p) {
-    Eigen::Vector3i c = ((p - lo) / cell).array().floor().cast<int>().matrix();
-    return c.cwiseMax(0).cwiseMin(dims - Eigen::Vector3i::Ones());
-  };
-  auto key = [&](const Eigen::Vector3i& c) { return (static_cast<long long>(c.z()) * dims.y() + c.y()) * dims.x() + c.x(); };
-  std::vector<std::pair<long long, int>> sorted(n);
-  for (int v = 0; v < n; ++v) sorted[v] = {key(cell_of(rest.row(v).transpose())), v};
-  std::sort(sorted.begin(), sorted.end());
-  auto find_cell = [&](long long kk) {
-    auto it = std::lower_bound(sorted.begin(), sorted.end(), std::make_pair(kk, -1));
-    return it;
-  };
-  std::vector<std::pair<double, int>> cand;
+  using Tree = nanoflann::KDTreeEigenMatrixAdaptor<Points3d, 3, nanoflann::metric_L2_Simple>;
+  const Tree tree(3, std::cref(rest), 16);
+  std::vector<Eigen::Index> index(k + 1);
+  std::vector<double> dist(k + 1);
   for (int v = 0; v < n; ++v) {
     const Vector3d p = rest.row(v).transpose();
-    const Eigen::Vector3i c = cell_of(p);
-    cand.clear();
-    for (int r = 0;; ++r) {
-      // Visit the shell of cells at Chebyshev distance r.
-      for (int z = c.z() - r; z <= c.z() + r; ++z) {
-        for (int y = c.y() - r; y <= c.y() + r; ++y) {
-          for (int x = c.x() - r; x <= c.x() + r; ++x) {
-            if (std::max({std::abs(x - c.x()), std::abs(y - c.y()), std::abs(z - c.z())}) != r) continue;
-            if (x < 0 || y < 0 || z < 0 || x >= dims.x() || y >= dims.y() || z >= dims.z()) continue;
-            const long long kk = key({x, y, z});
-            for (auto it = find_cell(kk); it != sorted.end() && it->first == kk; ++it) {
-              if (it->second != v) cand.push_back({(rest.row(it->second).transpose() - p).squaredNorm(), it->second});
-            }
-          }
-        }
-      }
-      const bool covered = r >= dims.maxCoeff();
-      if (static_cast<int>(cand.size()) >= k) {
-        std::nth_element(cand.begin(), cand.begin() + (k - 1), cand.end());
-        const double reach = r * cell;  // every point closer than this has been seen
-        if (cand[k - 1].first <= reach * reach || covered) break;
-      } else if (covered) {
-        break;
-      }
+    const size_t found = tree.index->knnSearch(p.data(), k + 1, index.data(), dist.data());
+    for (size_t i = 0; i < found && static_cast<int>(out[v].size()) < k; ++i) {
+      if (index[i] != v) out[v].push_back(static_cast<int>(index[i]));
     }
-    std::sort(cand.begin(), cand.end());
-    for (int i = 0; i < k && i < static_cast<int>(cand.size()); ++i) out[v].push_back(cand[i].second);
     std::sort(out[v].begin(), out[v].end());
   }
   return out;
@@ -188,37 +154,71 @@ bool Degenerate(const Context& ctx, std::span<const int> members) {
 
 struct Clustering {
   std::vector<std::vector<Affine3<double>>> bones;  // B x F
-  std::vector<int> label;                           // V
+  std::vector<int> label;                           // V; -1: none yet
   std::vector<double> error;                        // V, Σ_f squared error under its bone
+  // Bookkeeping that keeps Assign and Refit incremental: bones whose transforms changed since the last
+  // Assign, and bones whose members changed since their last fit.
+  std::vector<uint8_t> changed, dirty;
+  void MarkAll() { changed.assign(bones.size(), 1); }
 };
 
+// Every vertex to the bone whose transforms best explain its trajectory (the lowest index on ties).
+// Incremental: a vertex whose bone did not change was already at its best among the unchanged bones,
+// so it is compared with the changed ones only; the others scan every bone.
 void Assign(const Context& ctx, Clustering* c) {
   const int nb = static_cast<int>(c->bones.size());
+  c->changed.resize(nb, 1);
+  c->dirty.resize(nb, 0);
+  std::vector<int> changed;
+  for (int b = 0; b < nb; ++b) {
+    if (c->changed[b]) changed.push_back(b);
+  }
+  std::vector<int> old = c->label;
   ctx.ParallelOverVertices([&](int v) {
-    int best = c->label[v];
-    double best_e = best >= 0 && best < nb ? TrajectoryError(ctx, c->bones[best], v) : INFINITY;
-    for (int b = 0; b < nb; ++b) {
-      if (b == best) continue;
+    const int l = c->label[v];
+    const bool full = l < 0 || l >= nb || c->changed[l];
+    int best = full ? -1 : l;
+    double best_e = full ? INFINITY : c->error[v];
+    auto consider = [&](int b) {
       const double e = TrajectoryError(ctx, c->bones[b], v);
       if (e < best_e || (e == best_e && b < best)) best_e = e, best = b;
+    };
+    if (full) {
+      for (int b = 0; b < nb; ++b) consider(b);
+    } else {
+      for (int b : changed) consider(b);
     }
     c->label[v] = best;
     c->error[v] = best_e;
   });
+  for (size_t v = 0; v < old.size(); ++v) {
+    if (old[v] == c->label[v]) continue;
+    if (old[v] >= 0 && old[v] < nb) c->dirty[old[v]] = 1;
+    c->dirty[c->label[v]] = 1;
+  }
+  c->changed.assign(nb, 0);
 }
 
 std::vector<std::vector<int>> Members(const Clustering& c) {
   std::vector<std::vector<int>> m(c.bones.size());
-  for (int v = 0; v < static_cast<int>(c.label.size()); ++v) m[c.label[v]].push_back(v);
+  for (int v = 0; v < static_cast<int>(c.label.size()); ++v) {
+    if (c.label[v] >= 0) m[c.label[v]].push_back(v);
+  }
   return m;
 }
 
+// Refits the bones whose members changed since their last fit.
 void Refit(const Context& ctx, Clustering* c) {
   const std::vector<std::vector<int>> m = Members(*c);
   const int nb = static_cast<int>(c->bones.size());
+  c->changed.resize(nb, 1);
+  c->dirty.resize(nb, 1);
   ctx.ParallelFor(nb, [&](int b) {
-    if (!m[b].empty()) c->bones[b] = FitRigid(ctx, m[b]);
+    if (!c->dirty[b] || m[b].empty()) return;
+    c->bones[b] = FitRigid(ctx, m[b]);
+    c->changed[b] = 1;
   });
+  c->dirty.assign(nb, 0);
 }
 
 // Removes bones whose clusters are too small or degenerate; their vertices go to the best other bone.
@@ -236,8 +236,17 @@ int Prune(const Context& ctx, int min_size, Clustering* c) {
     next.bones.push_back(std::move(c->bones[keep[i]]));
   }
   next.label.resize(c->label.size());
-  next.error.assign(c->label.size(), 0);
-  for (size_t v = 0; v < c->label.size(); ++v) next.label[v] = remap[c->label[v]];
+  next.error = c->error;
+  next.changed.assign(keep.size(), 0);
+  next.dirty.assign(keep.size(), 0);
+  for (size_t i = 0; i < keep.size(); ++i) {
+    next.changed[i] = c->changed.size() > static_cast<size_t>(keep[i]) && c->changed[keep[i]];
+    next.dirty[i] = c->dirty.size() > static_cast<size_t>(keep[i]) && c->dirty[keep[i]];
+  }
+  for (size_t v = 0; v < c->label.size(); ++v) {
+    next.label[v] = remap[c->label[v]];  // -1 for a pruned bone's vertices: a full scan
+    if (next.label[v] < 0) next.error[v] = INFINITY;
+  }
   const int pruned = static_cast<int>(m.size() - keep.size());
   *c = std::move(next);
   Assign(ctx, c);
@@ -270,6 +279,121 @@ int PickSeed(const Clustering& c, std::span<const int> members, std::span<const 
     if (u < acc) return pool[i];
   }
   return pool.back();
+}
+
+
+// Merges clusters down to `target`: greedily the pair of clusters sharing a mesh edge (any pair where
+// none does) whose union's rigid fit raises the summed trajectory error least. Splitting overshoots
+// and merging comes back: a split that cut one rigid part in two costs nothing to undo, while two
+// parts a split never separated would stay merged.
+void MergeDown(const Context& ctx, int target, Clustering* c) {
+  while (static_cast<int>(c->bones.size()) > target) {
+    const int nb = static_cast<int>(c->bones.size());
+    const std::vector<std::vector<int>> m = Members(*c);
+    std::vector<uint8_t> adjacent(static_cast<size_t>(nb) * nb, 0);
+    for (int v = 0; v < ctx.num_vertices; ++v) {
+      for (int u : ctx.neighbours[v]) {
+        const int a = c->label[v], b = c->label[u];
+        if (a != b) adjacent[static_cast<size_t>(std::min(a, b)) * nb + std::max(a, b)] = 1;
+      }
+    }
+    std::vector<std::pair<int, int>> pairs;
+    for (int a = 0; a < nb; ++a) {
+      for (int b = a + 1; b < nb; ++b) {
+        if (adjacent[static_cast<size_t>(a) * nb + b]) pairs.emplace_back(a, b);
+      }
+    }
+    if (pairs.empty()) {
+      for (int a = 0; a < nb; ++a) {
+        for (int b = a + 1; b < nb; ++b) pairs.emplace_back(a, b);
+      }
+    }
+    std::vector<double> own(nb, 0.0);
+    for (int v = 0; v < ctx.num_vertices; ++v) own[c->label[v]] += c->error[v];
+    std::vector<double> cost(pairs.size());
+    std::vector<std::vector<Affine3<double>>> fits(pairs.size());
+    ctx.ParallelFor(static_cast<int>(pairs.size()), [&](int i) {
+      const auto [a, b] = pairs[i];
+      std::vector<int> both = m[a];
+      both.insert(both.end(), m[b].begin(), m[b].end());
+      fits[i] = FitRigid(ctx, both);
+      double e = 0;
+      for (int v : both) e += TrajectoryError(ctx, fits[i], v);
+      cost[i] = e - own[a] - own[b];
+    });
+    const size_t best = static_cast<size_t>(std::min_element(cost.begin(), cost.end()) - cost.begin());
+    const auto [a, b] = pairs[best];
+    c->bones[a] = std::move(fits[best]);
+    c->bones.erase(c->bones.begin() + b);
+    for (int v = 0; v < ctx.num_vertices; ++v) {
+      if (c->label[v] == b) c->label[v] = a;
+      if (c->label[v] > b) --c->label[v];
+    }
+    for (int v : m[a]) c->error[v] = TrajectoryError(ctx, c->bones[a], v);
+    for (int v : m[b]) c->error[v] = TrajectoryError(ctx, c->bones[a], v);
+  }
+}
+
+// The bone that another bone sharing its vertices replaces at the least cost
+// Σ_v w_vb² Σ_f |(T_b^f − T_c^f) p_v|² (b's vertices moved by c instead), skipping `excluded`; and that
+// other bone c. {-1, -1} when no bone shares vertices with another.
+std::pair<int, int> CheapestBone(const Context& ctx, const Transforms& t, const SkinWeights& w,
+                                 const std::vector<uint8_t>& excluded) {
+  const int nb = static_cast<int>(t[0].size());
+  std::vector<std::vector<int>> vertices(nb);
+  std::vector<std::vector<uint8_t>> shares(nb, std::vector<uint8_t>(nb, 0));
+  for (int v = 0; v < ctx.num_vertices; ++v) {
+    for (int i = 0; i < w.influences; ++i) {
+      if (!(w.weight(v, i) > 0)) continue;
+      vertices[w.joint(v, i)].push_back(v);
+      for (int j = 0; j < w.influences; ++j) {
+        if (j != i && w.weight(v, j) > 0) shares[w.joint(v, i)][w.joint(v, j)] = 1;
+      }
+    }
+  }
+  std::vector<std::pair<double, int>> best(nb, {INFINITY, -1});
+  ctx.ParallelFor(nb, [&](int b) {
+    if (excluded[b]) return;
+    for (int c = 0; c < nb; ++c) {
+      if (!shares[b][c]) continue;
+      double cost = 0;
+      for (int v : vertices[b]) {
+        double wb = 0;
+        for (int i = 0; i < w.influences; ++i) {
+          if (w.joint(v, i) == b) wb += w.weight(v, i);
+        }
+        const Vector3d p = ctx.rest->row(v).transpose();
+        double e = 0;
+        for (int f = 0; f < ctx.num_frames; ++f) e += ((t[f][b] * p) - (t[f][c] * p)).squaredNorm();
+        cost += wb * wb * e;
+      }
+      if (cost < best[b].first) best[b] = {cost, c};
+    }
+  });
+  int b = -1;
+  for (int i = 0; i < nb; ++i) {
+    if (best[i].second >= 0 && (b < 0 || best[i].first < best[b].first)) b = i;
+  }
+  return b < 0 ? std::make_pair(-1, -1) : std::make_pair(b, best[b].second);
+}
+
+// Bone b's weight handed to bone c at every vertex (rows keep their sums).
+void HandOver(int b, int c, SkinWeights* w) {
+  for (int v = 0; v < w->num_vertices(); ++v) {
+    int slot_b = -1, slot_c = -1;
+    for (int i = 0; i < w->influences; ++i) {
+      if (w->joint(v, i) == b && w->weight(v, i) > 0) slot_b = i;
+      if (w->joint(v, i) == c && w->weight(v, i) > 0) slot_c = i;
+    }
+    if (slot_b < 0) continue;
+    if (slot_c < 0) {
+      w->joint(v, slot_b) = static_cast<uint16_t>(c);
+    } else {
+      w->weight(v, slot_c) += w->weight(v, slot_b);
+      w->weight(v, slot_b) = 0;
+      w->joint(v, slot_b) = 0;
+    }
+  }
 }
 
 }  // namespace
@@ -324,8 +448,36 @@ double SkinnedErrors(const Context& ctx, const Transforms& transforms, const Ski
   return std::sqrt(sum / (static_cast<double>(ctx.num_vertices) * ctx.num_frames));
 }
 
+std::vector<uint16_t> LocalCandidates(const Context& ctx, const SkinWeights& weights) {
+  std::vector<uint16_t> out(static_cast<size_t>(ctx.num_vertices) * kLocalCandidates, kNoCandidate);
+  ctx.ParallelOverVertices([&](int v) {
+    std::vector<std::pair<double, int>> score;  // (−summed weight, bone)
+    auto add = [&](int u) {
+      for (int i = 0; i < weights.influences; ++i) {
+        const float w = weights.weight(u, i);
+        if (!(w > 0)) continue;
+        const int b = weights.joint(u, i);
+        auto it = std::find_if(score.begin(), score.end(), [&](const auto& s) { return s.second == b; });
+        if (it == score.end()) {
+          score.emplace_back(-w, b);
+        } else {
+          it->first -= w;
+        }
+      }
+    };
+    add(v);
+    for (int u : ctx.neighbours[v]) add(u);
+    for (int u : ctx.nearest[v]) add(u);
+    std::sort(score.begin(), score.end());
+    for (int i = 0; i < kLocalCandidates && i < static_cast<int>(score.size()); ++i) {
+      out[static_cast<size_t>(v) * kLocalCandidates + i] = static_cast<uint16_t>(score[i].second);
+    }
+  });
+  return out;
+}
+
 Status FitWeightsFor(const Context& ctx, const Transforms& transforms, const SkinWeights& initial, SkinWeights* out,
-                     WeightFitReport* report) {
+                     WeightFitReport* report, bool local) {
   const DecomposeOptions& o = *ctx.options;
   WeightFitOptions wopt;
   wopt.method = ctx.method;
@@ -333,13 +485,51 @@ Status FitWeightsFor(const Context& ctx, const Transforms& transforms, const Ski
   wopt.smoothness = ctx.triangles.empty() ? 0 : o.smoothness;
   wopt.num_threads = o.num_threads;
   wopt.runner = ctx.runner;
+  wopt.report_rmse_before = false;
   WeightFitProblem wp;
   wp.rest = ctx.rest;
   wp.skinning = transforms;
   wp.frames = ctx.frames;
   if (wopt.smoothness > 0) wp.triangles = ctx.triangles;
   wp.initial = &initial;
+  std::vector<uint16_t> candidates;
+  if (local) {
+    candidates = LocalCandidates(ctx, initial);
+    wp.candidates = candidates;
+    wp.candidates_per_vertex = kLocalCandidates;
+  }
   return FitWeights(wp, wopt, out, report);
+}
+
+Eigen::VectorXd PackTransforms(const Transforms& t, double scale) {
+  const int nf = static_cast<int>(t.size()), nb = nf > 0 ? static_cast<int>(t[0].size()) : 0;
+  Eigen::VectorXd x(12 * static_cast<Eigen::Index>(nf) * nb);
+  Eigen::Index i = 0;
+  for (int f = 0; f < nf; ++f) {
+    for (int b = 0; b < nb; ++b) {
+      for (int c = 0; c < 3; ++c) {
+        for (int r = 0; r < 3; ++r) x(i++) = t[f][b].linear()(r, c);
+      }
+      for (int r = 0; r < 3; ++r) x(i++) = t[f][b].translation()(r) / scale;
+    }
+  }
+  return x;
+}
+
+Transforms UnpackTransforms(const Eigen::VectorXd& x, int num_frames, int num_bones, double scale) {
+  Transforms t(num_frames, std::vector<Affine3<double>>(num_bones, Affine3<double>::Identity()));
+  Eigen::Index i = 0;
+  for (int f = 0; f < num_frames; ++f) {
+    for (int b = 0; b < num_bones; ++b) {
+      Matrix3d m;
+      for (int c = 0; c < 3; ++c) {
+        for (int r = 0; r < 3; ++r) m(r, c) = x(i++);
+      }
+      t[f][b].linear() = PolarRotation<double>(m);
+      for (int r = 0; r < 3; ++r) t[f][b].translation()(r) = x(i++) * scale;
+    }
+  }
+  return t;
 }
 
 Transforms FrameMajor(const std::vector<std::vector<Affine3<double>>>& bone_major, int num_frames) {
@@ -400,6 +590,13 @@ Status ValidateDecompose(const DecomposeProblem& problem, const DecomposeOptions
   if (!(o.smoothness >= 0) || !std::isfinite(o.smoothness)) return InvalidArgument(Prefix() + "smoothness must be finite and >= 0");
   if (o.max_iterations < 1) return InvalidArgument(Prefix() + "max_iterations must be >= 1");
   if (o.patience < 1) return InvalidArgument(Prefix() + "patience must be >= 1");
+  if (!(o.init_oversegment >= 1 && o.init_oversegment <= 8)) {
+    return InvalidArgument(Prefix() + "init_oversegment must be in [1, 8]");
+  }
+  if (o.max_bone_swaps < 0) return InvalidArgument(Prefix() + "max_bone_swaps is negative");
+  if (o.acceleration_depth < 0 || o.acceleration_depth > 20) {
+    return InvalidArgument(Prefix() + "acceleration_depth must be in [0, 20]");
+  }
   if (o.init_iterations < 1) return InvalidArgument(Prefix() + "init_iterations must be >= 1");
   if (o.neighbours < 1) return InvalidArgument(Prefix() + "neighbours must be >= 1");
   if (o.num_threads < 1) return InvalidArgument(Prefix() + "num_threads must be >= 1");
@@ -440,6 +637,7 @@ Status Decompose(const DecomposeProblem& problem, const DecomposeOptions& option
 
   // 1. Clustering into rigid parts.
   ctx.neighbours = Neighbourhoods(*problem.rest, problem.triangles, options.neighbours);
+  ctx.nearest = NearestNeighbours(*problem.rest, std::min(nv - 1, 8));
   std::vector<double> rigidity(nv);
   ctx.ParallelOverVertices([&](int v) {
     const std::vector<Affine3<double>> t = decompose_internal::NeighbourhoodTransforms(ctx, v);
@@ -458,8 +656,10 @@ Status Decompose(const DecomposeProblem& problem, const DecomposeOptions& option
     Assign(ctx, &c);
   }
   std::mt19937_64 rng(options.seed);
-  const int max_splits = 4 * nb_target + 16;
-  for (int split = 0; static_cast<int>(c.bones.size()) < nb_target && split < max_splits; ++split) {
+  // Split past the bone count (init_oversegment), then merge back down to it.
+  const int nc_target = std::min(nv, std::max(nb_target, static_cast<int>(std::lround(options.init_oversegment * nb_target))));
+  const int max_splits = 4 * nc_target + 16;
+  for (int split = 0; static_cast<int>(c.bones.size()) < nc_target && split < max_splits; ++split) {
     const auto t0 = std::chrono::steady_clock::now();
     std::vector<std::vector<int>> m = Members(c);
     int worst = -1;
@@ -474,6 +674,8 @@ Status Decompose(const DecomposeProblem& problem, const DecomposeOptions& option
     const int seed_vertex = PickSeed(c, m[worst], rigidity, &rng);
     const int nb = static_cast<int>(c.bones.size());
     c.bones.push_back(decompose_internal::NeighbourhoodTransforms(ctx, seed_vertex));
+    c.changed.push_back(1);
+    c.dirty.push_back(0);
     // Local k-means between the split cluster and its new bone, then a global pass.
     std::vector<int> local = m[worst];
     for (int it = 0; it < options.init_iterations; ++it) {
@@ -485,18 +687,25 @@ Status Decompose(const DecomposeProblem& problem, const DecomposeOptions& option
       std::vector<Affine3<double>> ta = FitRigid(ctx, a), tb = FitRigid(ctx, b);
       c.bones[worst] = std::move(ta);
       c.bones[nb] = std::move(tb);
+      c.changed[worst] = 1;
     }
     Assign(ctx, &c);
     Refit(ctx, &c);
     Assign(ctx, &c);
     // Pruning only while there are splits to spare; afterwards keep every bone.
-    if (split < 3 * nb_target) Prune(ctx, min_size, &c);
+    if (split < 3 * nc_target) Prune(ctx, min_size, &c);
     double sum = 0;
     for (double e : c.error) sum += e;
     if (!notify("init", split + 1, std::sqrt(sum / (static_cast<double>(nv) * nf)), Seconds(t0))) {
       report.stopped = true;
       break;
     }
+  }
+  if (static_cast<int>(c.bones.size()) > nb_target) {
+    MergeDown(ctx, nb_target, &c);
+    c.MarkAll();
+    c.dirty.assign(c.bones.size(), 1);
+    Assign(ctx, &c);
   }
   for (int it = 0; it < options.init_iterations && !report.stopped; ++it) {
     const std::vector<int> before = c.label;
@@ -532,31 +741,71 @@ Status Decompose(const DecomposeProblem& problem, const DecomposeOptions& option
   double previous = report.rmse_init;
   int stall = 0;
   int reseeds_left = 2 * nb_target;
-  for (int it = 1; it <= options.max_iterations && !report.stopped; ++it) {
-    const auto t0 = std::chrono::steady_clock::now();
-    SkinWeights next;
+  bool force_full = false;  // price every bone at every vertex in the next weight fit
+  // The weight fit from `transforms`, re-seeding bones left without weight at the worst-explained
+  // vertices' neighbourhoods (which changes `transforms`; *reseeded tells).
+  // Local candidates (LocalCandidates) except every fifth iteration and after a re-seed, when every
+  // bone is priced at every vertex so that bones can claim distant vertices.
+  auto fit_weights = [&](int it, SkinWeights* next, WeightFitReport* wr, bool* reseeded) -> Status {
+    *reseeded = false;
     for (int attempt = 0;; ++attempt) {
-      WeightFitReport wr;
-      RIGSOLVE_RETURN_IF_ERROR(decompose_internal::FitWeightsFor(ctx, transforms, weights, &next, &wr));
-      // Bones left without weight are re-seeded at the worst-explained vertex's neighbourhood.
+      const bool local = attempt == 0 && it % 5 != 1 && !force_full;
+      RIGSOLVE_RETURN_IF_ERROR(decompose_internal::FitWeightsFor(ctx, transforms, weights, next, wr, local));
       std::vector<double> total(nb_target, 0.0);
       for (int v = 0; v < nv; ++v) {
-        for (int i = 0; i < k; ++i) total[next.joint(v, i)] += next.weight(v, i);
+        for (int i = 0; i < k; ++i) total[next->joint(v, i)] += next->weight(v, i);
       }
+      // Lost: less than 5 % of an even share of the vertices (and under half a vertex's weight for tiny
+      // meshes): a bone that explains next to nothing is worth more re-seeded where the error is.
       std::vector<int> lost;
+      const double floor = std::max(0.5, 0.05 * nv / nb_target);
       for (int b = 0; b < nb_target; ++b) {
-        if (total[b] < 0.5) lost.push_back(b);
+        if (total[b] < floor) lost.push_back(b);
       }
-      if (lost.empty() || reseeds_left <= 0 || attempt >= 2) break;
+      if (lost.empty() || reseeds_left <= 0 || attempt >= 2) return Status::Ok();
       std::vector<int> order(nv);
       std::iota(order.begin(), order.end(), 0);
-      std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return wr.vertex_rmse[a] > wr.vertex_rmse[b]; });
+      std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return wr->vertex_rmse[a] > wr->vertex_rmse[b]; });
       for (size_t i = 0; i < lost.size() && i < order.size() && reseeds_left > 0; ++i, --reseeds_left) {
         const std::vector<Affine3<double>> t = decompose_internal::NeighbourhoodTransforms(ctx, order[i]);
         for (int f = 0; f < nf; ++f) transforms[f][lost[i]] = t[f];
         ++report.num_reseeded;
+        *reseeded = true;
       }
     }
+  };
+  // The alternation converges linearly; Anderson acceleration extrapolates the transforms from the
+  // last few iterations. An extrapolation whose weight fit ends above the last plain iterate's error
+  // is dropped (back to that iterate, history cleared), so the error never rises.
+  internal::AndersonAccelerator accelerator(options.acceleration_depth);
+  Transforms plain;  // the last transform fit's output (before extrapolation)
+  bool extrapolated = false;
+  // Bone swaps: the alternation can settle with one rigid part covered by two bones and two parts by
+  // one (a local minimum no weight or transform step leaves). When progress is slow and the error
+  // concentrates in one bone's region, the bone that a neighbour replaces most cheaply hands its
+  // weight over and is re-seeded at the worst vertex; kept if the error then falls, else undone.
+  struct Backup {
+    SkinWeights weights;
+    Transforms transforms;
+    double rmse = 0;
+  } backup;
+  int swaps_left = options.max_bone_swaps, trial_end = -1;
+  std::vector<uint8_t> swap_tried(nb_target, 0);
+  std::vector<double> history;  // RMSE after each iteration
+  for (int it = 1; it <= options.max_iterations && !report.stopped; ++it) {
+    const auto t0 = std::chrono::steady_clock::now();
+    SkinWeights next;
+    WeightFitReport wr;
+    bool reseeded = false;
+    RIGSOLVE_RETURN_IF_ERROR(fit_weights(it, &next, &wr, &reseeded));
+    if (extrapolated && !reseeded && !(wr.rmse_after < previous)) {
+      transforms = plain;
+      accelerator.Reset();
+      ++report.num_rejected_extrapolations;
+      RIGSOLVE_RETURN_IF_ERROR(fit_weights(it, &next, &wr, &reseeded));
+    }
+    if (reseeded) accelerator.Reset();
+    force_full = false;
     weights = std::move(next);
     TransformFitProblem tp;
     tp.rest = problem.rest;
@@ -567,18 +816,84 @@ Status Decompose(const DecomposeProblem& problem, const DecomposeOptions& option
     Transforms fitted;
     TransformFitReport tr;
     RIGSOLVE_RETURN_IF_ERROR(FitTransforms(tp, topt, &fitted, &tr));
-    transforms = std::move(fitted);
     const double rmse = tr.rmse_after;
     const bool go_on = notify("alternate", it, rmse, Seconds(t0));
     if (!go_on) report.stopped = true;
+    bool done = false;
     if (previous - rmse <= options.tolerance * previous) {
-      if (++stall >= options.patience) break;
+      done = ++stall >= options.patience;
     } else {
       stall = 0;
     }
     previous = rmse;
-    if (rmse <= 1e-12 * scale) break;
+    done |= rmse <= 1e-12 * scale;
+    history.push_back(rmse);
+    if (it == trial_end || (trial_end > it && (done || report.stopped || it == options.max_iterations))) {
+      // The end of a swap's trial: keep it if the error fell by 2 %, else undo it.
+      trial_end = -1;
+      if (!(rmse < 0.98 * backup.rmse)) {
+        weights = std::move(backup.weights);
+        fitted = std::move(backup.transforms);
+        previous = backup.rmse;
+        history.push_back(previous);
+        accelerator.Reset();
+        extrapolated = false;
+        done = false;
+      } else {
+        ++report.num_bone_swaps;
+      }
+      stall = 0;
+    } else if (trial_end < 0 && swaps_left > 0 && it + 5 <= options.max_iterations && history.size() >= 4 &&
+               history[history.size() - 4] - rmse < 0.05 * history[history.size() - 4] && rmse > 1e-12 * scale) {
+      // Slow: does the error concentrate in one bone's region (its dominant vertices)?
+      std::vector<double> region_sq(nb_target, 0.0);
+      std::vector<int> region_n(nb_target, 0);
+      for (int v = 0; v < nv; ++v) {
+        region_sq[weights.joint(v, 0)] += wr.vertex_rmse[v] * wr.vertex_rmse[v];
+        ++region_n[weights.joint(v, 0)];
+      }
+      int worst = 0;
+      for (int b = 1; b < nb_target; ++b) {
+        if (region_n[b] > 0 && region_sq[b] / region_n[b] > region_sq[worst] / std::max(region_n[worst], 1)) worst = b;
+      }
+      const double worst_rms = std::sqrt(region_sq[worst] / std::max(region_n[worst], 1));
+      std::vector<uint8_t> excluded = swap_tried;
+      excluded[worst] = 1;
+      const auto [b, c] = worst_rms > 2 * rmse ? CheapestBone(ctx, fitted, weights, excluded) : std::make_pair(-1, -1);
+      if (b >= 0) {
+        --swaps_left;
+        swap_tried[b] = 1;
+        backup = {weights, fitted, rmse};
+        int seed_vertex = -1;
+        for (int v = 0; v < nv; ++v) {
+          if (weights.joint(v, 0) == worst && (seed_vertex < 0 || wr.vertex_rmse[v] > wr.vertex_rmse[seed_vertex])) seed_vertex = v;
+        }
+        HandOver(b, c, &weights);
+        const std::vector<Affine3<double>> t = decompose_internal::NeighbourhoodTransforms(ctx, seed_vertex);
+        for (int f = 0; f < nf; ++f) fitted[f][b] = t[f];
+        trial_end = it + 5;
+        force_full = true;
+        accelerator.Reset();
+        extrapolated = false;
+        stall = 0;
+        done = false;
+        transforms = std::move(fitted);
+        continue;
+      }
+    }
+    if (trial_end > it) done = false;  // a trial runs to its end
+    if (done || report.stopped || it == options.max_iterations || options.acceleration_depth == 0) {
+      transforms = std::move(fitted);
+      if (done) break;
+      continue;
+    }
+    const Eigen::VectorXd x = decompose_internal::PackTransforms(transforms, scale);
+    const Eigen::VectorXd gx = decompose_internal::PackTransforms(fitted, scale);
+    plain = std::move(fitted);
+    transforms = decompose_internal::UnpackTransforms(accelerator.Step(x, gx), nf, nb_target, scale);
+    extrapolated = true;
   }
+  // A final extrapolation is never left unfitted: the loop ends on a transform fit's output.
   report.rmse_free = decompose_internal::SkinnedErrors(ctx, transforms, weights, &vertex_sq, &report.max_error);
   report.time_alternate = Seconds(t_alt);
 

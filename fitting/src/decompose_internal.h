@@ -23,6 +23,7 @@ struct Context {
   const DecomposeOptions* options = nullptr;
   double diagonal = 0;
   std::vector<std::vector<int>> neighbours;  // V lists of rest neighbours (mesh ring or nearest)
+  std::vector<std::vector<int>> nearest;     // V lists of the nearest rest neighbours (across components)
 
   // fn(i) for i in [0, n), on the runner when there is one; fn must write only its own outputs.
   void ParallelFor(int n, const std::function<void(int)>& fn) const;
@@ -38,8 +39,20 @@ double SkinnedErrors(const Context& ctx, const Transforms& transforms, const Ski
 
 // FitWeights from `transforms`, warm-started from (and with the candidates of) `initial`, with the
 // decomposition's method, influences, smoothness and threads.
+// `local` restricts every vertex to LocalCandidates (the full pricing otherwise).
 Status FitWeightsFor(const Context& ctx, const Transforms& transforms, const SkinWeights& initial, SkinWeights* out,
-                     WeightFitReport* report);
+                     WeightFitReport* report, bool local = false);
+
+// Per vertex (V x kLocalCandidates, kNoCandidate padded): the bones weighted at the vertex, at its mesh
+// neighbours and at its nearest rest neighbours, the most weighted first. A bone that explains a vertex
+// sits nearby, so this keeps the weight fit's cost per vertex independent of the bone count.
+inline constexpr int kLocalCandidates = 12;
+std::vector<uint16_t> LocalCandidates(const Context& ctx, const SkinWeights& weights);
+
+// F x B rigid transforms as one vector (per frame and bone: the rotation column-major, then the
+// translation / scale) and back (rotations projected onto SO(3) by their polar factor).
+Eigen::VectorXd PackTransforms(const Transforms& t, double scale);
+Transforms UnpackTransforms(const Eigen::VectorXd& x, int num_frames, int num_bones, double scale);
 
 // B x F (bone-major) to F x B.
 Transforms FrameMajor(const std::vector<std::vector<Affine3<double>>>& bone_major, int num_frames);

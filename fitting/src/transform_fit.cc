@@ -1,5 +1,5 @@
 // Transform fitting (see transform_fit.h): per frame, rigid-attachment Kabsch start, SSDR bone sweeps,
-// then Levenberg–Marquardt over all bones (LBS analytic, DQS by central differences).
+// then Levenberg–Marquardt over all bones (LBS in Gram form, DQS by central differences).
 #include "rigsolve/fitting/transform_fit.h"
 
 #include <algorithm>
@@ -83,6 +83,14 @@ struct Shared {
   int nv = 0, nj = 0, k = 0;
   std::vector<std::vector<std::pair<int, double>>> bone_vertices;  // per joint: (vertex, weight > 0)
   std::vector<uint8_t> free;                                       // supported and not locked
+  // The LBS Gram matrix G = Σ_v c_v x_v x_vᵀ (4J x 4J, x_v's block j = w_vj [p_v − p0; 1]) and the
+  // joints each joint shares vertices with (the non-zero blocks of G, j itself included). With it a
+  // frame's LBS error is a quadratic in the 3 x 4J matrix A = [A_0 .. A_J-1] of centred bone
+  // transforms, E(A) = tr(A G Aᵀ) − 2 tr(A Cᵀ) + S, whose sweeps and Gauss–Newton steps cost
+  // O(J²), not O(V): only C and S (one pass over the vertices) depend on the frame.
+  MatrixXd gram;
+  std::vector<std::vector<int>> coupled;
+  Vector3d p0 = Vector3d::Zero();  // confidence-weighted rest centroid
   double Confidence(int v) const { return p->confidence.empty() ? 1.0 : p->confidence[v]; }
 };
 
@@ -150,13 +158,23 @@ Bone Perturbed(const Bone& b, const Eigen::Matrix<double, 6, 1>& d) {
   return out;
 }
 
-// Levenberg–Marquardt over the free bones' 6-vectors (rotation increment, translation increment).
-int Refine(const Shared& s, const Points3d& obs, bool dqs, double scale, std::vector<Bone>* bones) {
+// Parameter block of each free joint (6 per joint, in joint order), -1 for fixed ones; *count gets the
+// number of free joints.
+std::vector<int> FreeBlocks(const Shared& s, int* count) {
   std::vector<int> block(s.nj, -1);
-  int nfree = 0;
+  *count = 0;
   for (int j = 0; j < s.nj; ++j) {
-    if (s.free[j]) block[j] = nfree++;
+    if (s.free[j]) block[j] = (*count)++;
   }
+  return block;
+}
+
+// Levenberg–Marquardt on the DQS error over the free bones' 6-vectors (rotation increment, translation
+// increment), central-difference Jacobian (LBS refines in Gram form: GramRefine).
+int RefineDqs(const Shared& s, const Points3d& obs, double scale, std::vector<Bone>* bones) {
+  constexpr bool dqs = true;
+  int nfree = 0;
+  const std::vector<int> block = FreeBlocks(s, &nfree);
   if (nfree == 0) return 0;
   const int np = 6 * nfree;
   const SkinWeights& w = *s.p->weights;
@@ -190,11 +208,6 @@ int Refine(const Shared& s, const Points3d& obs, bool dqs, double scale, std::ve
         const int j = w.joints[base + i];
         const double wi = w.weights[base + i];
         if (!(wi > 0) || block[j] < 0) continue;
-        if (!dqs) {
-          jv.block<3, 3>(0, 6 * i) = -wi * Hat((*bones)[j].r * p);
-          jv.block<3, 3>(0, 6 * i + 3) = wi * Matrix3d::Identity();
-          continue;
-        }
         for (int e = 0; e < 6; ++e) {
           const double step = e < 3 ? 1e-6 : 1e-6 * scale;
           Eigen::Matrix<double, 6, 1> d = Eigen::Matrix<double, 6, 1>::Zero();
@@ -249,10 +262,175 @@ int Refine(const Shared& s, const Points3d& obs, bool dqs, double scale, std::ve
   return iterations;
 }
 
+
+// ---- The LBS error in Gram form (see Shared::gram) --------------------------------------------------------
+
+// A frame's linear term C = Σ_v c_v (o_v − o0) x_vᵀ (3 x 4J), S = Σ_v c_v |o_v − o0|² and the centre o0.
+struct FrameGram {
+  Eigen::Matrix<double, 3, Eigen::Dynamic> c;
+  double s = 0;
+  Vector3d o0 = Vector3d::Zero();
+};
+
+FrameGram MakeFrameGram(const Shared& s, const Points3d& obs) {
+  FrameGram fg;
+  const SkinWeights& w = *s.p->weights;
+  double csum = 0;
+  for (int v = 0; v < s.nv; ++v) {
+    const double c = s.Confidence(v);
+    csum += c;
+    fg.o0 += c * obs.row(v).transpose();
+  }
+  if (csum > 0) fg.o0 /= csum;
+  fg.c.setZero(3, 4 * s.nj);
+  for (int v = 0; v < s.nv; ++v) {
+    const double c = s.Confidence(v);
+    if (c == 0) continue;
+    const Vector3d o = obs.row(v).transpose() - fg.o0;
+    Eigen::Vector4d x;
+    x << Rest(s, v) - s.p0, 1.0;
+    fg.s += c * o.squaredNorm();
+    const size_t base = static_cast<size_t>(v) * s.k;
+    for (int i = 0; i < s.k; ++i) {
+      const double wi = w.weights[base + i];
+      if (wi > 0) fg.c.middleCols<4>(4 * w.joints[base + i]).noalias() += (c * wi) * o * x.transpose();
+    }
+  }
+  return fg;
+}
+
+using GramA = Eigen::Matrix<double, 3, Eigen::Dynamic>;  // 3 x 4J centred transforms
+
+// Bone j in centred coordinates: A_j [p − p0; 1] + o0 = R p + t.
+void ToCentred(const Shared& s, const FrameGram& fg, std::span<const Bone> bones, GramA* a) {
+  a->resize(3, 4 * s.nj);
+  for (int j = 0; j < s.nj; ++j) {
+    a->block<3, 3>(0, 4 * j) = bones[j].r;
+    a->col(4 * j + 3) = bones[j].t + bones[j].r * s.p0 - fg.o0;
+  }
+}
+
+void FromCentred(const Shared& s, const FrameGram& fg, const GramA& a, std::vector<Bone>* bones) {
+  for (int j = 0; j < s.nj; ++j) {
+    if (!s.free[j]) continue;
+    (*bones)[j].r = a.block<3, 3>(0, 4 * j);
+    (*bones)[j].t = a.col(4 * j + 3) - (*bones)[j].r * s.p0 + fg.o0;
+  }
+}
+
+// (A G) restricted to column block j: Σ_k A_k G_kj over the joints coupled to j.
+Eigen::Matrix<double, 3, 4> AG(const Shared& s, const GramA& a, int j) {
+  Eigen::Matrix<double, 3, 4> m = Eigen::Matrix<double, 3, 4>::Zero();
+  for (int k : s.coupled[j]) m.noalias() += a.middleCols<4>(4 * k) * s.gram.block<4, 4>(4 * k, 4 * j);
+  return m;
+}
+
+double GramError(const Shared& s, const FrameGram& fg, const GramA& a) {
+  double e = fg.s;
+  for (int j = 0; j < s.nj; ++j) {
+    if (s.coupled[j].empty()) continue;
+    const Eigen::Matrix<double, 3, 4> m = AG(s, a, j) - 2 * fg.c.middleCols<4>(4 * j);
+    e += (a.middleCols<4>(4 * j).array() * m.array()).sum();
+  }
+  return e;
+}
+
+// One SSDR sweep in Gram form: bone by bone, the exact minimiser with the others fixed. With the bone's
+// block G_jj = [S s; sᵀ σ] and Z = C_j − Σ_{k≠j} A_k G_kj, the best translation is (z − R s) / σ and the
+// rotation maximises tr(R Mᵀ), M = Z_3 − z sᵀ / σ: the polar factor of M (Kabsch, reflection guarded).
+void GramSweep(const Shared& s, const FrameGram& fg, GramA* a) {
+  for (int j = 0; j < s.nj; ++j) {
+    if (!s.free[j]) continue;
+    const Eigen::Matrix4d gjj = s.gram.block<4, 4>(4 * j, 4 * j);
+    const double sigma = gjj(3, 3);
+    if (!(sigma > 0)) continue;
+    const Eigen::Matrix<double, 3, 4> z = fg.c.middleCols<4>(4 * j) - AG(s, *a, j) + a->middleCols<4>(4 * j) * gjj;
+    const Vector3d sv = gjj.block<3, 1>(0, 3);
+    const Matrix3d m = z.leftCols<3>() - z.col(3) * sv.transpose() / sigma;
+    Eigen::JacobiSVD<Matrix3d> svd(m, Eigen::ComputeFullU | Eigen::ComputeFullV);
+    const Vector3d d(1, 1, (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1 : 1);
+    const Matrix3d r = svd.matrixU() * d.asDiagonal() * svd.matrixV().transpose();
+    a->block<3, 3>(0, 4 * j) = r;
+    a->col(4 * j + 3) = (z.col(3) - r * sv) / sigma;
+  }
+}
+
+// Levenberg–Marquardt in Gram form over the free bones (rotation increment R <- exp(ω) R, translation
+// increment): the Gauss–Newton Hessian and gradient follow from G, A and C alone. With u_c the columns
+// of R_j, N = R_j G3 R_kᵀ (G3 the 3 x 3 corner of block G_jk), g = G_jk's last column and h its last row:
+//   H_jk = [ tr(N) I − Nᵀ   [R_j g]× ;  −[R_k h]×   G_jk(3,3) I ],
+//   grad_j = [ Σ_c u_c × m_c ; m_3 ],  m = (A G − C)_j.
+int GramRefine(const Shared& s, const FrameGram& fg, int max_iterations, GramA* a) {
+  int nfree = 0;
+  const std::vector<int> block = FreeBlocks(s, &nfree);
+  if (nfree == 0) return 0;
+  const int np = 6 * nfree;
+  double cost = GramError(s, fg, *a);
+  double mu = 1e-8;
+  int iterations = 0;
+  MatrixXd h(np, np);
+  VectorXd g(np);
+  GramA trial;
+  for (int it = 0; it < max_iterations; ++it) {
+    ++iterations;
+    h.setZero();
+    for (int j = 0; j < s.nj; ++j) {
+      if (block[j] < 0) continue;
+      const Eigen::Matrix<double, 3, 4> m = AG(s, *a, j) - fg.c.middleCols<4>(4 * j);
+      const Matrix3d rj = a->block<3, 3>(0, 4 * j);
+      Vector3d gw = Vector3d::Zero();
+      for (int c = 0; c < 3; ++c) gw += rj.col(c).cross(m.col(c));
+      g.segment<3>(6 * block[j]) = gw;
+      g.segment<3>(6 * block[j] + 3) = m.col(3);
+      for (int k : s.coupled[j]) {
+        if (block[k] < 0) continue;
+        const Eigen::Matrix4d gjk = s.gram.block<4, 4>(4 * j, 4 * k);
+        const Matrix3d rk = a->block<3, 3>(0, 4 * k);
+        const Matrix3d n = rj * gjk.topLeftCorner<3, 3>() * rk.transpose();
+        auto hb = h.block<6, 6>(6 * block[j], 6 * block[k]);
+        hb.topLeftCorner<3, 3>() = n.trace() * Matrix3d::Identity() - n.transpose();
+        hb.topRightCorner<3, 3>() = Hat(rj * gjk.block<3, 1>(0, 3));
+        hb.bottomLeftCorner<3, 3>() = -Hat(rk * gjk.block<1, 3>(3, 0).transpose());
+        hb.bottomRightCorner<3, 3>() = gjk(3, 3) * Matrix3d::Identity();
+      }
+    }
+    const double dmax = std::max(h.diagonal().maxCoeff(), 1e-300);
+    bool accepted = false;
+    while (!accepted) {
+      MatrixXd hd = h;
+      hd.diagonal() += mu * (h.diagonal().array() + 1e-12 * dmax).matrix();
+      const VectorXd delta = -hd.ldlt().solve(g);
+      trial = *a;
+      for (int j = 0; j < s.nj; ++j) {
+        if (block[j] < 0) continue;
+        Bone b;
+        b.r = a->block<3, 3>(0, 4 * j);
+        b.t = a->col(4 * j + 3);
+        const Bone p = Perturbed(b, delta.segment<6>(6 * block[j]));
+        trial.block<3, 3>(0, 4 * j) = p.r;
+        trial.col(4 * j + 3) = p.t;
+      }
+      const double trial_cost = GramError(s, fg, trial);
+      if (delta.allFinite() && trial_cost < cost) {
+        const double decrease = cost - trial_cost;
+        *a = trial;
+        cost = trial_cost;
+        mu = std::max(mu / 10, 1e-12);
+        accepted = true;
+        // The Gram form's cost carries rounding of about 1e-16 S: below that, decreases are noise.
+        if (decrease <= 1e-14 * cost || decrease <= 1e-15 * fg.s || delta.cwiseAbs().maxCoeff() < 1e-14) return iterations;
+      } else {
+        mu *= 10;
+        if (mu > 1e8) return iterations;
+      }
+    }
+  }
+  return iterations;
+}
+
 FrameResult FitFrame(const Shared& s, int f, std::vector<Bone>* bones_out) {
   FrameResult res;
   const Points3d& obs = s.p->frames[f];
-  const SkinWeights& w = *s.p->weights;
   const bool dqs = s.o->method == SkinningMethod::kDqs;
   std::vector<Bone>& bones = *bones_out;
   bones.assign(s.nj, Bone());
@@ -278,43 +456,26 @@ FrameResult FitFrame(const Shared& s, int f, std::vector<Bone>* bones_out) {
       internal::WeightedKabsch(pts, tgt, cw, &bones[j].r, &bones[j].t);
     }
   }
-  res.error_before = FrameError(s, obs, bones, dqs, nullptr, false);
-  // SSDR sweeps (LBS model): each bone's exact update with the others' contributions subtracted.
-  std::vector<Vector3d> pred(s.nv);
-  for (int v = 0; v < s.nv; ++v) pred[v] = Skin(s, v, bones, {}, false);
-  double prev = INFINITY;
+  // SSDR sweeps (LBS model) and, for LBS, the refinement: in Gram form (Shared::gram).
+  const FrameGram fg = MakeFrameGram(s, obs);
+  GramA a;
+  ToCentred(s, fg, bones, &a);
+  double prev = GramError(s, fg, a);
+  // The start's error: in Gram form for LBS (unweighted only when every confidence is 1).
+  res.error_before = !dqs && s.p->confidence.empty() ? std::max(prev, 0.0) : FrameError(s, obs, bones, dqs, nullptr, false);
   for (int sweep = 0; sweep < s.o->max_sweeps; ++sweep) {
-    for (int j = 0; j < s.nj; ++j) {
-      if (!s.free[j]) continue;
-      pts.clear();
-      tgt.clear();
-      cw.clear();
-      for (const auto& [v, wv] : s.bone_vertices[j]) {
-        const Vector3d p = Rest(s, v);
-        const Vector3d others = pred[v] - wv * (bones[j].r * p + bones[j].t);
-        pts.push_back(p);
-        tgt.push_back((obs.row(v).transpose() - others) / wv);
-        cw.push_back(s.Confidence(v) * wv * wv);
-      }
-      Bone nb;
-      if (!internal::WeightedKabsch(pts, tgt, cw, &nb.r, &nb.t)) continue;
-      for (const auto& [v, wv] : s.bone_vertices[j]) {
-        const Vector3d p = Rest(s, v);
-        pred[v] += wv * ((nb.r * p + nb.t) - (bones[j].r * p + bones[j].t));
-      }
-      bones[j] = nb;
-    }
+    GramSweep(s, fg, &a);
     ++res.sweeps;
-    double e = 0;
-    for (int v = 0; v < s.nv; ++v) e += s.Confidence(v) * (pred[v] - obs.row(v).transpose()).squaredNorm();
+    const double e = GramError(s, fg, a);
     if (prev - e <= s.o->sweep_tolerance * prev) break;
     prev = e;
   }
-  if (s.o->refine && s.nj <= kMaxRefineJoints) {
+  if (s.o->refine && s.nj <= kMaxRefineJoints && !dqs) res.refine_iterations = GramRefine(s, fg, s.o->max_refine_iterations, &a);
+  FromCentred(s, fg, a, &bones);
+  if (s.o->refine && s.nj <= kMaxRefineJoints && dqs) {
     const double scale = internal::BoundingBoxDiagonal(*s.p->rest);
-    res.refine_iterations = Refine(s, obs, dqs, scale > 0 ? scale : 1.0, &bones);
+    res.refine_iterations = RefineDqs(s, obs, scale > 0 ? scale : 1.0, &bones);
   }
-  (void)w;
   res.error_after = FrameError(s, obs, bones, dqs, &res.max_error, false);
   return res;
 }
@@ -414,6 +575,39 @@ Status FitTransforms(const TransformFitProblem& problem, const TransformFitOptio
     const bool locked = !problem.locked_joints.empty() && problem.locked_joints[j] != 0;
     s.free[j] = !s.bone_vertices[j].empty() && !locked;
     rep.num_unsupported_joints += s.bone_vertices[j].empty();
+  }
+  {  // The Gram matrix and its coupling (Shared::gram).
+    double csum = 0;
+    for (int v = 0; v < s.nv; ++v) {
+      csum += s.Confidence(v);
+      s.p0 += s.Confidence(v) * Rest(s, v);
+    }
+    if (csum > 0) s.p0 /= csum;
+    s.gram.setZero(4 * s.nj, 4 * s.nj);
+    std::vector<uint8_t> pair(static_cast<size_t>(s.nj) * s.nj, 0);
+    for (int v = 0; v < s.nv; ++v) {
+      const double c = s.Confidence(v);
+      Eigen::Vector4d x;
+      x << Rest(s, v) - s.p0, 1.0;
+      const Eigen::Matrix4d xx = c * x * x.transpose();
+      for (int a = 0; a < s.k; ++a) {
+        const double wa = w.weight(v, a);
+        if (!(wa > 0)) continue;
+        for (int b = 0; b < s.k; ++b) {
+          const double wb = w.weight(v, b);
+          if (!(wb > 0)) continue;
+          const int ja = w.joint(v, a), jb = w.joint(v, b);
+          s.gram.block<4, 4>(4 * ja, 4 * jb) += (wa * wb) * xx;
+          pair[static_cast<size_t>(ja) * s.nj + jb] = 1;
+        }
+      }
+    }
+    s.coupled.resize(s.nj);
+    for (int j = 0; j < s.nj; ++j) {
+      for (int k = 0; k < s.nj; ++k) {
+        if (pair[static_cast<size_t>(j) * s.nj + k]) s.coupled[j].push_back(k);
+      }
+    }
   }
   const int nf = static_cast<int>(problem.frames.size());
   std::vector<std::vector<Bone>> bones(nf);

@@ -598,6 +598,46 @@ void SolveDqsVertex(Fit& fit, int v, bool smooth) {
   int iterations = 0;
   bool capped = false;
   bool ok = DqsLm(fit, v, set, alpha, rho, ws, &w, &iterations, &capped);
+  // The DQS error is not convex in the weights: LM from the LBS answer can settle above the given
+  // weights' error. A second start from `initial` (its joints added to the set); the lower end wins.
+  if (fit.p->initial != nullptr) {
+    std::vector<int> set2 = set;
+    VectorXd w2 = VectorXd::Zero(static_cast<Eigen::Index>(set.size()));
+    double total = 0;
+    for (int i = 0; i < fit.p->initial->influences; ++i) {
+      const float wi = fit.p->initial->weight(v, i);
+      const auto it = std::lower_bound(ws.allowed.begin(), ws.allowed.end(), static_cast<int>(fit.p->initial->joint(v, i)));
+      if (!(wi > 0) || it == ws.allowed.end() || *it != fit.p->initial->joint(v, i)) continue;
+      const int a = static_cast<int>(it - ws.allowed.begin());
+      auto pos = std::find(set2.begin(), set2.end(), a);
+      if (pos == set2.end()) {
+        set2.push_back(a);
+        w2.conservativeResize(w2.size() + 1);
+        w2(w2.size() - 1) = 0;
+        pos = set2.end() - 1;
+      }
+      w2(pos - set2.begin()) += wi;
+      total += wi;
+    }
+    if (total > 0) {
+      w2 /= total;
+      int its2 = 0;
+      bool capped2 = false;
+      const bool ok2 = DqsLm(fit, v, set2, alpha, rho, ws, &w2, &its2, &capped2);
+      iterations += its2;
+      VectorXd r;
+      MatrixXd jac;
+      bool ok_e = true;
+      const double e1 = DqsEvaluate(fit, v, set, w, alpha, rho, ws, &r, &jac, &ok_e);
+      const double e2 = DqsEvaluate(fit, v, set2, w2, alpha, rho, ws, &r, &jac, &ok_e);
+      if (e2 < e1) {
+        set = std::move(set2);
+        w = std::move(w2);
+        ok = ok2;
+        capped = capped2;
+      }
+    }
+  }
   int nz = 0;
   for (int i = 0; i < w.size(); ++i) nz += w(i) > 0;
   if (nz > fit.k) {
@@ -700,6 +740,31 @@ void VertexError(const Fit& fit, const SkinWeights& w, int v, double* sum_sq, do
   }
 }
 
+// The state as the returned weights: float, V x k, rows normalised.
+SkinWeights StateWeights(const Fit& fit) {
+  SkinWeights out = SkinWeights::Zeros(fit.nv, fit.k);
+  for (int v = 0; v < fit.nv; ++v) {
+    const size_t base = static_cast<size_t>(v) * fit.k;
+    for (int i = 0; i < fit.counts[v]; ++i) {
+      out.joints[base + i] = fit.joints[base + i];
+      out.weights[base + i] = static_cast<float>(fit.weights[base + i]);
+    }
+  }
+  out.Normalize();
+  return out;
+}
+
+// RMSE over vertices and frames of the current state, as rmse_after would give it (report.sweep_rmse).
+double StateRmse(const Fit& fit, internal::StagedLoop& loop) {
+  const SkinWeights w = StateWeights(fit);
+  std::vector<double> sum(fit.nv);
+  loop.RunAll(fit.nv, [&](int v) {
+    double unused;
+    VertexError(fit, w, v, &sum[v], &unused);
+  });
+  return std::sqrt(std::accumulate(sum.begin(), sum.end(), 0.0) / (static_cast<double>(fit.nv) * fit.nf));
+}
+
 }  // namespace
 
 Status FitWeights(const WeightFitProblem& problem, const WeightFitOptions& options, SkinWeights* weights,
@@ -793,6 +858,8 @@ Status FitWeights(const WeightFitProblem& problem, const WeightFitOptions& optio
     std::vector<double> change(fit.nv, 0.0);
     rep.termination = WeightFitTermination::kMaxSweeps;
     for (int sweep = 0; sweep < options.max_sweeps && !loop.cancelled(); ++sweep) {
+      // The previous stage's RMSE (the last sweep's is rmse_after, pushed below).
+      rep.sweep_rmse.push_back(StateRmse(fit, loop));
       for (const std::vector<int>& cls : classes) {
         loop.ForEach(static_cast<int>(cls.size()), sweep_cost, [&](int i) {
           const int v = cls[i];
@@ -824,15 +891,7 @@ Status FitWeights(const WeightFitProblem& problem, const WeightFitOptions& optio
   if (loop.cancelled()) rep.termination = WeightFitTermination::kCancelled;
 
   // Output.
-  SkinWeights out = SkinWeights::Zeros(fit.nv, fit.k);
-  for (int v = 0; v < fit.nv; ++v) {
-    const size_t base = static_cast<size_t>(v) * fit.k;
-    for (int i = 0; i < fit.counts[v]; ++i) {
-      out.joints[base + i] = fit.joints[base + i];
-      out.weights[base + i] = static_cast<float>(fit.weights[base + i]);
-    }
-  }
-  out.Normalize();
+  SkinWeights out = StateWeights(fit);
 
   // Report.
   std::vector<double> sum_after(fit.nv), max_after(fit.nv), sum_before(fit.nv);
@@ -840,7 +899,9 @@ Status FitWeights(const WeightFitProblem& problem, const WeightFitOptions& optio
   loop.RunAll(fit.nv, [&](int v) {
     VertexError(fit, out, v, &sum_after[v], &max_after[v]);
     double unused;
-    if (before != nullptr) {
+    if (!options.report_rmse_before) {
+      sum_before[v] = 0;
+    } else if (before != nullptr) {
       VertexError(fit, *before, v, &sum_before[v], &unused);
     } else if (fit.locked[v]) {
       sum_before[v] = sum_after[v];
@@ -863,6 +924,7 @@ Status FitWeights(const WeightFitProblem& problem, const WeightFitOptions& optio
   const double samples = static_cast<double>(fit.nv) * fit.nf;
   rep.rmse_after = std::sqrt(total_after / samples);
   rep.rmse_before = std::sqrt(total_before / samples);
+  rep.sweep_rmse.push_back(rep.rmse_after);
   *weights = std::move(out);
   return finish(Status::Ok());
 }

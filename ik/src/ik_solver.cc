@@ -144,6 +144,11 @@ bool IkSolverOptions::IsValid(std::string* error) const {
   if (!(previous_weight >= 0) || !std::isfinite(previous_weight)) return fail("previous_weight must be finite and >= 0");
   if (!(limit_avoidance_rate >= 0 && limit_avoidance_rate <= 1)) return fail("limit_avoidance_rate must be in [0, 1]");
   if (!(limit_avoidance_margin > 0 && limit_avoidance_margin <= 1)) return fail("limit_avoidance_margin must be in (0, 1]");
+  if (!(null_space_avoidance >= 0) || !std::isfinite(null_space_avoidance)) return fail("null_space_avoidance must be finite and >= 0");
+  if (!(null_space_avoidance_step > 0) || !std::isfinite(null_space_avoidance_step)) {
+    return fail("null_space_avoidance_step must be finite and > 0");
+  }
+  if (!(max_joint_step >= 0) || !std::isfinite(max_joint_step)) return fail("max_joint_step must be finite and >= 0");
   if (!(initial_trust_region_radius > 0) || !std::isfinite(initial_trust_region_radius)) {
     return fail("initial_trust_region_radius must be finite and > 0");
   }
@@ -406,6 +411,7 @@ struct LmContext {
   // away from its singularity at 2 pi. Returns whether anything changed.
   bool Canonicalize(double* p) const {
     bool changed = false;
+    if (s->step_box) return false;  // within a step of the previous frame: never far from it
     for (const IkFreeJoint& f : s->free_joints) {
       if (f.type != JointType::kBall) continue;
       Eigen::Map<Eigen::Vector3d> v(p + f.offset);
@@ -740,6 +746,73 @@ bool AlignRoot(IkSolver::Impl& s, double* p) {
   return true;
 }
 
+// Null-space limit avoidance (ik_solver.h): moves x along the null space of the targets' Jacobian at x
+// down the gradient of the limit barrier Σ 1 / (1 - tᵢ²) (tᵢ: a bounded parameter's place in its range,
+// -1 at the lower bound, 1 at the upper), by null_space_avoidance times the projected gradient and at
+// most null_space_avoidance_step per parameter. Needs fewer residual rows than parameters; the
+// projection I - Jᵀ (J Jᵀ + εI)⁻¹ J runs in the m x m workspace. Allocates nothing.
+void NullSpaceStep(IkSolver::Impl& s, double* x) {
+  const IkSolverOptions& o = s.options;
+  const int n = s.n, m = s.m;
+  if (m >= n) return;
+  s.Evaluate(x, s.r.data(), s.jac.data(), true);
+  double* g = s.grad.data();
+  for (int i = 0; i < n; ++i) {
+    g[i] = 0;
+    if (!std::isfinite(s.lower[i]) || !std::isfinite(s.upper[i]) || !(s.upper[i] > s.lower[i])) continue;
+    const double half = 0.5 * (s.upper[i] - s.lower[i]), mid = 0.5 * (s.upper[i] + s.lower[i]);
+    const double t = std::clamp((x[i] - mid) / half, -0.999, 0.999), d = 1 - t * t;
+    g[i] = 2 * t / (d * d * half);
+  }
+  const double* jac = s.jac.data();
+  double* u = s.z.data();
+  Eigen::Map<Eigen::MatrixXd> M(s.normal.data(), m, m);
+  M.setZero();
+  for (int a = 0; a < m; ++a) u[a] = 0;
+  for (int c = 0; c < n; ++c) {
+    const double* jc = jac + static_cast<size_t>(c) * m;
+    for (int a = 0; a < m; ++a) {
+      u[a] += jc[a] * g[c];
+      for (int b = 0; b < m; ++b) M(a, b) += jc[a] * jc[b];
+    }
+  }
+  const double eps = 1e-8 * M.trace() + 1e-12;
+  for (int a = 0; a < m; ++a) M(a, a) += eps;
+  Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>> llt(M);
+  if (llt.info() != Eigen::Success) return;
+  Eigen::Map<Eigen::VectorXd> uv(u, m);
+  llt.solveInPlace(uv);
+  double* d = s.step.data();
+  double dmax = 0;
+  for (int c = 0; c < n; ++c) {
+    const double* jc = jac + static_cast<size_t>(c) * m;
+    double v = 0;
+    for (int a = 0; a < m; ++a) v += jc[a] * u[a];
+    d[c] = -o.null_space_avoidance * (g[c] - v);
+    dmax = std::max(dmax, std::abs(d[c]));
+  }
+  const double scale = dmax > o.null_space_avoidance_step ? o.null_space_avoidance_step / dmax : 1.0;
+  for (int c = 0; c < n; ++c) x[c] = std::clamp(x[c] + scale * d[c], s.lower[c], s.upper[c]);
+}
+
+// Tightens (on) the box of every rotation parameter to within max_joint_step of the previous frame's
+// value, or restores the rig's limits (off). The root translation keeps its limits.
+void SetStepBox(IkSolver::Impl& s, bool on) {
+  const std::span<const double> lo = s.rig->lower_bounds(), hi = s.rig->upper_bounds();
+  std::copy(lo.begin(), lo.end(), s.lower.begin());
+  std::copy(hi.begin(), hi.end(), s.upper.begin());
+  s.step_box = on;
+  if (!on) return;
+  const double step = s.options.max_joint_step;
+  for (const IkFreeJoint& f : s.free_joints) {
+    for (int k = 0; k < f.np; ++k) {
+      const int i = f.offset + k;
+      s.lower[i] = std::max(s.lower[i], s.prev_params[i] - step);
+      s.upper[i] = std::min(s.upper[i], s.prev_params[i] + step);
+    }
+  }
+}
+
 void SetMessage(IkReport* report, const char* format, double a = 0, double b = 0, double c = 0) {
   char buffer[256];
   std::snprintf(buffer, sizeof buffer, format, a, b, c);
@@ -851,8 +924,8 @@ Result<IkSolver> IkSolver::Create(const IkRig& rig, std::span<const IkTarget> la
   s.body_w.resize(s.n, Eigen::Vector3d::Zero());
   s.omega.resize(s.n, Eigen::Vector3d::Zero());
   const int n = s.n, m = s.m;
-  for (auto* v : {&s.reg_weight, &s.reg_center, &s.prev_params, &s.x, &s.x_trial, &s.x_best, &s.x_start, &s.grad, &s.inv_lambda, &s.shift,
-                  &s.dx, &s.step, &s.diag}) {
+  for (auto* v : {&s.reg_weight, &s.reg_center, &s.prev_params, &s.x, &s.x_trial, &s.x_best, &s.x_start, &s.x_last, &s.x_glide, &s.grad,
+                  &s.inv_lambda, &s.shift, &s.dx, &s.step, &s.diag}) {
     v->assign(n, 0.0);
   }
   for (auto* v : {&s.r, &s.r_trial, &s.jstep, &s.z}) v->assign(std::max(m, 1), 0.0);
@@ -966,7 +1039,13 @@ void IkSolver::Solve(std::span<const IkTarget> targets, Pose* pose, IkReport* re
   // The first start.
   std::vector<double>& x = s.x;
   switch (o.start) {
-    case IkStart::kPose: std::copy(s.prev_params.begin(), s.prev_params.end(), x.begin()); break;
+    case IkStart::kPose:
+      std::copy(s.prev_params.begin(), s.prev_params.end(), x.begin());
+      if (o.previous_weight > 0 && o.null_space_avoidance > 0) {
+        NullSpaceStep(s, x.data());
+        for (int i = 0; i < n; ++i) s.reg_center[i] += o.previous_weight * (x[i] - s.prev_params[i]) / s.reg_weight[i];
+      }
+      break;
     case IkStart::kRest: std::copy(s.rest_params.begin(), s.rest_params.end(), x.begin()); break;
     case IkStart::kMidRange: {
       std::copy(s.rest_params.begin(), s.rest_params.end(), x.begin());
@@ -1014,7 +1093,28 @@ void IkSolver::Solve(std::span<const IkTarget> targets, Pose* pose, IkReport* re
       std::copy(s.x.begin(), s.x.end(), s.x_best.begin());
     }
   };
-  while (true) {
+  // Per-frame step box (warm starts, max_joint_step): first a solve within it; when that misses the
+  // targets, the ordinary solve below finds x_far and the answer moves towards it by at most the step.
+  const bool step_capped = o.start == IkStart::kPose && o.max_joint_step > 0 && !s.ceres;
+  bool held_back = false;
+  if (step_capped) {
+    SetStepBox(s, true);
+    IkAttemptEnd end = run_attempt(s.use_regularization, true);
+    if (end == IkAttemptEnd::kStalled && s.use_regularization && o.polish) end = run_attempt(false, true);
+    consider(end);
+    SetStepBox(s, false);
+    if (!best_within && s.BudgetLeft()) {
+      held_back = true;
+      // Still gliding from the answer last returned: track the same far solution.
+      bool continuing = s.gliding;
+      for (int i = 0; i < n && continuing; ++i) continuing = std::abs(s.prev_params[i] - s.x_last[i]) <= 1e-9;
+      const std::vector<double>& from = continuing ? s.x_glide : s.x_start;
+      std::copy(from.begin(), from.end(), x.begin());
+      have_best = any_stalled = false;
+      best_cost = std::numeric_limits<double>::infinity();
+    }
+  }
+  while (!step_capped || held_back) {
     const bool last = attempts >= o.max_restarts;
     IkAttemptEnd end = run_attempt(s.use_regularization, last);
     if (end == IkAttemptEnd::kStalled && s.use_regularization && o.polish) {
@@ -1029,20 +1129,36 @@ void IkSolver::Solve(std::span<const IkTarget> targets, Pose* pose, IkReport* re
     RandomParams(s, &rng, s.x_start.data(), x.data());
     if (o.align_root && attempts % 2 == 1) AlignRoot(s, x.data());
   }
-  if (!best_within && s.use_regularization && o.polish && s.BudgetLeft()) {
+  if (!best_within && s.use_regularization && o.polish && s.BudgetLeft() && (!step_capped || held_back)) {
     std::copy(s.x_best.begin(), s.x_best.end(), x.begin());
     consider(run_attempt(false, true));
+  }
+  s.gliding = held_back && best_within;
+  if (s.gliding) std::copy(s.x_best.begin(), s.x_best.end(), s.x_glide.begin());
+  if (held_back) {
+    // Towards the far answer by at most max_joint_step per rotation parameter.
+    for (const IkFreeJoint& f : s.free_joints) {
+      for (int k = 0; k < f.np; ++k) {
+        const int i = f.offset + k;
+        s.x_best[i] = std::clamp(s.x_best[i], s.prev_params[i] - o.max_joint_step, s.prev_params[i] + o.max_joint_step);
+      }
+    }
   }
 
   // Write the answer and report it by the shared measure.
   const bool within = s.Evaluate(s.x_best.data(), s.r.data(), nullptr);
   s.rig->ParamsToPose<double>(s.x_best.data(), pose);
+  if (step_capped) s.rig->PoseToParams(*pose, s.x_last.data());
   EvaluateTargets(*s.rig, *pose, targets, report, s.model);
   report->iterations = s.iterations_used;
   report->restarts = attempts - 1;
   if (within) {
     report->status = IkStatus::kConverged;
     report->message.clear();
+  } else if (s.gliding) {
+    report->status = IkStatus::kBudgetExhausted;
+    SetMessage(report, "per-frame joint step (%.3g rad) spent: max position error %.3g m, orientation error %.3g rad",
+               o.max_joint_step, report->max_position_error, report->max_orientation_error);
   } else if (any_stalled) {
     report->status = IkStatus::kUnreachableBestEffort;
     SetMessage(report, "targets missed at a local minimum: max position error %.3g m, orientation error %.3g rad",

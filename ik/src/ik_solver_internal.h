@@ -81,6 +81,11 @@ struct IkSolver::Impl {
   std::vector<char> fixed;       // per parameter: held at its bound for this step
   std::vector<char> slot_ok;     // per slot: within tolerance at the last Evaluate
   bool woodbury = false;
+  bool step_box = false;         // lower / upper hold the per-frame step box (max_joint_step), not the limits
+  // Across solves (max_joint_step): the answer last returned, and the far solution it moves towards
+  // while `gliding`.
+  std::vector<double> x_last, x_glide;
+  bool gliding = false;
   std::unique_ptr<internal::IkCeresBackend> ceres;
 
   // Residuals r (m) and, when jac is not null, the Jacobian (m x n; row-major, or column-major when

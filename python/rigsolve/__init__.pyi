@@ -664,6 +664,9 @@ class _IkSolverOptions(TypedDict, total=False):
     polish: bool
     limit_avoidance_rate: float
     limit_avoidance_margin: float
+    null_space_avoidance: float
+    null_space_avoidance_step: float
+    max_joint_step: float
     initial_trust_region_radius: float
     warm_start_trust_region_radius: float
     min_relative_decrease: float
@@ -696,6 +699,9 @@ class IkSolver:
         polish: bool = True,
         limit_avoidance_rate: float = 0.02,
         limit_avoidance_margin: float = 0.6,
+        null_space_avoidance: float = 0.0,
+        null_space_avoidance_step: float = 0.02,
+        max_joint_step: float = 0.0,
         initial_trust_region_radius: float = 1.0,
         warm_start_trust_region_radius: float = 10000.0,
         min_relative_decrease: float = 0.001,
@@ -946,6 +952,9 @@ class WeightFitReport:
     @property
     def vertex_rmse(self) -> _Float64:
         """(V,) metres, after."""
+    @property
+    def sweep_rmse(self) -> _Float64:
+        """(1 + sweeps,) metres: after the first pass, then after each Gauss-Seidel sweep."""
     time_seconds: float
     sweeps: int
     iterations: int
@@ -981,6 +990,7 @@ def fit_weights(
     max_sweeps: int = 20,
     sweep_tolerance: float = 1e-06,
     max_dqs_iterations: int = 30,
+    report_rmse_before: bool = True,
     num_threads: int = 1,
     triangles: npt.ArrayLike | None = None,
     confidence: npt.ArrayLike | None = None,
@@ -1051,6 +1061,8 @@ class DecomposeReport:
         """(V,) metres, final."""
     num_bones_used: int
     num_reseeded: int
+    num_rejected_extrapolations: int
+    num_bone_swaps: int
     stopped: bool
     @property
     def joint_drift(self) -> _Float64:
@@ -1093,7 +1105,10 @@ def decompose(
     max_iterations: int = 30,
     tolerance: float = 0.0001,
     patience: int = 3,
+    acceleration_depth: int = 5,
+    max_bone_swaps: int = 4,
     init_iterations: int = 10,
+    init_oversegment: float = 2.0,
     min_cluster_size: int = 0,
     neighbours: int = 8,
     seed: int = 0,

@@ -36,7 +36,10 @@ const OptionTable<DecomposeOptions>& DecomposeTable() {
           .Add("max_iterations", &O::max_iterations, ">= 1 weight/transform alternations")
           .Add("tolerance", &O::tolerance, ">= 0, relative RMSE improvement that counts as progress")
           .Add("patience", &O::patience, ">= 1 iterations without progress before stopping")
+          .Add("acceleration_depth", &O::acceleration_depth, "0 .. 20 Anderson acceleration history (0: off)")
+          .Add("max_bone_swaps", &O::max_bone_swaps, ">= 0 bone swap trials out of local minima (0: off)")
           .Add("init_iterations", &O::init_iterations, ">= 1 k-means iterations per cluster split")
+          .Add("init_oversegment", &O::init_oversegment, "1 .. 8: clusters split before merging down, x num_bones")
           .Add("min_cluster_size", &O::min_cluster_size, "0: max(4, V / (20 B)); else >= 1 vertices")
           .Add("neighbours", &O::neighbours, ">= 1 nearest rest neighbours per vertex without triangles")
           .Add("seed", &O::seed, "the clustering's random seed (deterministic for a seed)")
@@ -160,7 +163,9 @@ seconds; iteration_rmse and iteration_stages give them as an (n,) float64 array 
 bbox_diagonal (of the rest mesh); rmse_init (after clustering into rigid parts), rmse_free (after
 the alternation), rmse_hierarchy (after the constrained fit, hierarchy only), rmse (final), max_error
 (final, largest |skinned - observed|), vertex_rmse ((V,) float64, final, over the frames);
-num_bones_used (bones with some weight), num_reseeded (bones re-seeded during the alternation);
+num_bones_used (bones with some weight), num_reseeded (bones re-seeded during the alternation),
+num_rejected_extrapolations (Anderson steps dropped because they raised the error), num_bone_swaps
+(bone swaps kept);
 stopped (the progress callback stopped the decomposition); hierarchy only: joint_drift ((B,) float64,
 per joint in skeleton order the RMS over frames of |T_parent c - T_child c| with the free transforms,
 0 for the root) and max_joint_drift; time_init, time_alternate, time_hierarchy, time_total (seconds).
@@ -189,6 +194,8 @@ per joint in skeleton order the RMS over frames of |T_parent c - T_child c| with
                              "(V,) float64 metres.")
       .def_readonly("num_bones_used", &DecomposeReport::num_bones_used)
       .def_readonly("num_reseeded", &DecomposeReport::num_reseeded)
+      .def_readonly("num_rejected_extrapolations", &DecomposeReport::num_rejected_extrapolations)
+      .def_readonly("num_bone_swaps", &DecomposeReport::num_bone_swaps)
       .def_readonly("stopped", &DecomposeReport::stopped)
       .def_property_readonly("joint_drift", [](const DecomposeReport& r) { return DoubleArray(r.joint_drift); },
                              "(B,) float64 metres (hierarchy only; else empty).")

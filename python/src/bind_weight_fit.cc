@@ -42,6 +42,7 @@ const OptionTable<WeightFitOptions>& WeightTable() {
           .Add("max_sweeps", &O::max_sweeps, ">= 1 Gauss-Seidel sweeps when smoothing")
           .Add("sweep_tolerance", &O::sweep_tolerance, "stop sweeping when no weight changes by more")
           .Add("max_dqs_iterations", &O::max_dqs_iterations, ">= 1 LM iterations per vertex and DQS solve")
+          .Add("report_rmse_before", &O::report_rmse_before, "False: report.rmse_before is 0 (saves a pass)")
           .AddCustom(
               "num_threads", "int: >= 1, or 0 for every core", [](O& o, py::handle v) { o.num_threads = ParseThreadCount(v); },
               [](const O& o) -> py::object { return py::int_(o.num_threads); },
@@ -304,7 +305,9 @@ callback stopped the fit after the first pass: the weights are the last finished
 Errors in model-space units (metres), over every vertex and frame, unweighted by confidence:
 rmse_before (with `initial`, else every vertex bound rigidly to its best joint), rmse_after,
 max_error (after); bbox_diagonal: of the rest mesh; vertex_rmse: (V,) float64 after, over the
-frames; time_seconds; sweeps: Gauss-Seidel sweeps run (0 without smoothness); iterations:
+frames; sweep_rmse: (1 + sweeps,) float64, the RMSE after the first pass and after each
+Gauss-Seidel sweep (the last is rmse_after); time_seconds; sweeps: Gauss-Seidel sweeps run (0
+without smoothness); iterations:
 active-set changes (LBS) and LM steps (DQS) summed over vertices; num_degenerate, num_pruned,
 num_locked: vertex counts (weight_fit.h).
 )doc")
@@ -316,6 +319,8 @@ num_locked: vertex counts (weight_fit.h).
       .def_readonly("bbox_diagonal", &WeightFitReport::bbox_diagonal)
       .def_property_readonly("vertex_rmse", [](const WeightFitReport& r) { return DoubleArray(r.vertex_rmse); },
                              "(V,) float64 metres.")
+      .def_property_readonly("sweep_rmse", [](const WeightFitReport& r) { return DoubleArray(r.sweep_rmse); },
+                             "(1 + sweeps,) float64 metres: after the first pass, then after each sweep.")
       .def_readonly("time_seconds", &WeightFitReport::time_seconds)
       .def_readonly("sweeps", &WeightFitReport::sweeps)
       .def_readonly("iterations", &WeightFitReport::iterations)

@@ -3,11 +3,16 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <random>
 #include <set>
 #include <vector>
 
+#include <Eigen/LU>
+#include <Eigen/QR>
+
+#include "anderson.h"
 #include "common/test_rigs.h"
 #include "fitting/fit_fixtures.h"
 
@@ -223,6 +228,40 @@ TEST(DecomposeResult, JointPointOfARevoluteJoint) {
   const Eigen::Vector3d j = internal::JointPoint(a, b, Eigen::Vector3d(1, 2, 5), 1e-6, &drift);
   EXPECT_LT((j - Eigen::Vector3d(1, 2, 5)).norm(), 1e-5);
   EXPECT_LT(drift, 1e-5);
+}
+
+}  // namespace
+}  // namespace rigsolve
+
+namespace rigsolve {
+namespace {
+
+// Anderson acceleration (fitting/src/anderson.h) on a linear fixed-point iteration x <- M x + b whose
+// contraction is slow (spectral radius 0.95): plain iteration gains ~0.95 per step; the accelerated one
+// ends over a thousand times closer to the fixed point after the same 40 steps.
+TEST(AndersonAccelerator, SpeedsUpALinearContraction) {
+  std::mt19937 rng(4);
+  std::normal_distribution<double> n(0, 1);
+  const int dim = 20;
+  Eigen::MatrixXd q = Eigen::MatrixXd::NullaryExpr(dim, dim, [&] { return n(rng); });
+  q = Eigen::HouseholderQR<Eigen::MatrixXd>(q).householderQ();
+  Eigen::VectorXd eig = Eigen::VectorXd::LinSpaced(dim, 0.1, 0.95);
+  const Eigen::MatrixXd m = q * eig.asDiagonal() * q.transpose();
+  const Eigen::VectorXd b = Eigen::VectorXd::NullaryExpr(dim, [&] { return n(rng); });
+  const Eigen::VectorXd fixed = (Eigen::MatrixXd::Identity(dim, dim) - m).lu().solve(b);
+  Eigen::VectorXd plain = Eigen::VectorXd::Zero(dim), x = plain;
+  internal::AndersonAccelerator aa(5);
+  for (int it = 0; it < 40; ++it) {
+    plain = m * plain + b;
+    x = aa.Step(x, m * x + b);
+  }
+  const double plain_error = (plain - fixed).norm() / fixed.norm(), error = (x - fixed).norm() / fixed.norm();
+  std::printf("[ anderson ] after 40 steps: plain %.1e, accelerated %.1e (relative)\n", plain_error, error);
+  EXPECT_GT(plain_error, 1e-2);
+  EXPECT_LT(error, 1e-3 * plain_error);
+  aa.Reset();  // after a reset the first step is the plain one
+  const Eigen::VectorXd y = Eigen::VectorXd::Ones(dim);
+  EXPECT_EQ(aa.Step(y, m * y + b), m * y + b);
 }
 
 }  // namespace

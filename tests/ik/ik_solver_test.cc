@@ -99,6 +99,9 @@ TEST(IkSolverValidity, Options) {
   bad([](IkSolverOptions& o) { o.limit_avoidance_rate = kNaN; }, "limit_avoidance_rate");
   bad([](IkSolverOptions& o) { o.limit_avoidance_margin = 0; }, "limit_avoidance_margin");
   bad([](IkSolverOptions& o) { o.limit_avoidance_margin = 1.5; }, "limit_avoidance_margin");
+  bad([](IkSolverOptions& o) { o.null_space_avoidance = -1; }, "null_space_avoidance");
+  bad([](IkSolverOptions& o) { o.null_space_avoidance_step = 0; }, "null_space_avoidance_step");
+  bad([](IkSolverOptions& o) { o.max_joint_step = kNaN; }, "max_joint_step");
   bad([](IkSolverOptions& o) { o.initial_trust_region_radius = 0; }, "initial_trust_region_radius");
   bad([](IkSolverOptions& o) { o.min_relative_decrease = 1; }, "min_relative_decrease");
   bad([](IkSolverOptions& o) { o.gradient_tolerance = -1; }, "gradient_tolerance");
@@ -236,28 +239,42 @@ TEST(IkSolverResult, SolveAllocatesNothing) {
   std::vector<IkTarget> targets = {IkTarget::Pose(rig.FindEffector("hand"), p, q), IkTarget::Position(rig.FindEffector("foot"), f),
                                    IkTarget::Aim(rig.FindEffector("wrist"), Vector3d::UnitY(), p + Vector3d(0, 0, 1))};
   targets[2].weight = 0.1;
-  IkSolverOptions o;
-  o.max_restarts = 3;
-  o.rest_weight = 1e-4;
-  o.max_time_us = 1e5;
-  Result<IkSolver> solver = IkSolver::Create(rig, targets, o);
-  ASSERT_TRUE(solver.ok());
-  IkReport report;
-  Pose pose = RestPose(rig.skeleton());
-  solver->Solve(targets, &pose, &report);  // warm up the report's vectors and message
-  targets[1].weight = -1;
-  solver->Solve(targets, &pose, &report);  // and the invalid-input message
-  targets[1].weight = 1;
-  report.message.reserve(256);
-  for (int i = 0; i < 20; ++i) {
-    targets[0].position += Vector3d(0.01, -0.005, 0.002);
-    const int64_t news = testing::ThreadNewCalls(), mallocs = testing::ThreadMallocCalls();
-    solver->Solve(targets, &pose, &report);
-    EXPECT_EQ(testing::ThreadNewCalls() - news, 0) << i;
-    if (testing::MallocCounted()) {
-      EXPECT_EQ(testing::ThreadMallocCalls() - mallocs, 0) << i;
+  // Plain warm starts; then with previous-frame regularisation, null-space limit avoidance and a step
+  // box small enough that some frames are held back (the glide path).
+  for (int variant = 0; variant < 2; ++variant) {
+    IkSolverOptions o;
+    o.max_restarts = 3;
+    o.rest_weight = 1e-4;
+    o.max_time_us = 1e5;
+    if (variant == 1) {
+      o.previous_weight = 1e-4;
+      o.null_space_avoidance = 0.1;
+      o.max_joint_step = 0.005;
     }
-    EXPECT_NE(report.status, IkStatus::kInvalidInput);
+    Result<IkSolver> solver = IkSolver::Create(rig, targets, o);
+    ASSERT_TRUE(solver.ok());
+    IkReport report;
+    Pose pose = RestPose(rig.skeleton());
+    solver->Solve(targets, &pose, &report);  // warm up the report's vectors and message
+    targets[1].weight = -1;
+    solver->Solve(targets, &pose, &report);  // and the invalid-input message
+    targets[1].weight = 1;
+    report.message.reserve(256);
+    int held = 0;
+    for (int i = 0; i < 20; ++i) {
+      targets[0].position += Vector3d(0.01, -0.005, 0.002);
+      const int64_t news = testing::ThreadNewCalls(), mallocs = testing::ThreadMallocCalls();
+      solver->Solve(targets, &pose, &report);
+      EXPECT_EQ(testing::ThreadNewCalls() - news, 0) << variant << " " << i;
+      if (testing::MallocCounted()) {
+        EXPECT_EQ(testing::ThreadMallocCalls() - mallocs, 0) << variant << " " << i;
+      }
+      EXPECT_NE(report.status, IkStatus::kInvalidInput);
+      held += report.status != IkStatus::kConverged;  // the step box held it: the second, uncapped solve ran
+    }
+    if (variant == 1) {
+      EXPECT_GT(held, 0) << "the step box never held a frame back";
+    }
   }
   // The counters work: a vector allocates.
   const int64_t news = testing::ThreadNewCalls();
@@ -405,6 +422,46 @@ TEST(IkSolverResult, LimitAvoidanceMovesAwayFromABound) {
   EXPECT_LT(moved[1], 0.02 * 1.5);  // at most rate x half-range
 }
 
+// max_joint_step: a target far from the pose passed in is approached by at most the step per frame
+// (budget_exhausted, saying so), always towards the same solution, then reached; a small move then
+// converges as usual.
+TEST(IkSolverResult, MaxJointStepGlidesToAFarTarget) {
+  auto arm = testing::MakePandaArm();
+  const IkRig& rig = *arm->rig;
+  std::mt19937 rng(5);
+  const std::vector<double> a = testing::RandomParamsWithinLimits(rig, rng), b = testing::RandomParamsWithinLimits(rig, rng);
+  const std::vector<IkTarget> far = testing::TipTargets(*arm, testing::PoseOf(rig, b), testing::ProtocolTargets::kPose);
+  IkSolverOptions o;
+  o.previous_weight = 1e-4;
+  o.max_iterations = 200;
+  o.max_joint_step = 0.05;
+  o.max_restarts = 10;
+  Result<IkSolver> solver = IkSolver::Create(rig, far, o);
+  ASSERT_TRUE(solver.ok());
+  Pose pose = testing::PoseOf(rig, a);
+  std::vector<double> x(rig.num_params()), last = a;
+  IkReport report;
+  int frames = 0, held = 0;
+  for (; frames < 400; ++frames) {
+    solver->Solve(far, &pose, &report);
+    rig.PoseToParams(pose, x.data());
+    for (int i = 0; i < rig.num_params(); ++i) ASSERT_LE(std::abs(x[i] - last[i]), 0.05 + 1e-12) << "frame " << frames;
+    last = x;
+    EXPECT_TRUE(PoseWithinLimits(rig, pose));
+    if (report.status == IkStatus::kConverged) break;
+    ASSERT_EQ(report.status, IkStatus::kBudgetExhausted) << report.message;
+    EXPECT_NE(report.message.find("per-frame joint step"), std::string::npos) << report.message;
+    ++held;
+  }
+  EXPECT_EQ(report.status, IkStatus::kConverged) << report.message;
+  EXPECT_GT(held, 5);
+  EXPECT_LT(frames, 400);
+  // A small move within the step converges in one frame.
+  std::vector<IkTarget> near = far;
+  near[0].position += Vector3d(0.003, 0, 0);
+  EXPECT_EQ(solver->Solve(near, &pose).status, IkStatus::kConverged);
+}
+
 TEST(IkSolverResult, StiffnessHoldsAJointBack) {
   auto build = [](double stiffness) {
     RawSkeleton raw;
@@ -448,6 +505,7 @@ TEST(IkSolverResult, CeresBackendAgrees) {
 // more than 0.1 rad between consecutive frames.
 struct CoherenceRun {
   int frames = 0, converged = 0;
+  int held = 0;                // frames gliding under max_joint_step (budget_exhausted, saying so)
   double worst_jump = 0;       // largest joint rotation change between consecutive solved frames
   double reference_jump = 0;   // the same along the path's own joint trajectory
   double worst_turn = 0;       // largest target rotation between frames (pose targets)
@@ -486,6 +544,7 @@ CoherenceRun RunCoherence(const testing::IkChain& c, testing::ProtocolTargets ki
       ++run.frames;
       run.total_us += report.time_us;
       run.converged += report.status == IkStatus::kConverged;
+      run.held += report.status == IkStatus::kBudgetExhausted && report.message.find("per-frame joint step") != std::string::npos;
       for (int j = 0; j < pose.num_joints(); ++j) {
         run.worst_jump = std::max(run.worst_jump, AngularDistance(previous.local[j].rotation, pose.local[j].rotation));
         run.reference_jump = std::max(run.reference_jump, AngularDistance(previous_goal.local[j].rotation, goal.local[j].rotation));
@@ -499,19 +558,24 @@ CoherenceRun RunCoherence(const testing::IkChain& c, testing::ProtocolTargets ki
   return run;
 }
 
-void CheckCoherence(const testing::IkChain& c, testing::ProtocolTargets kind, const IkSolverOptions& options, uint32_t seed) {
+// min_converged: the share of frames that must converge (the others may only be held back).
+CoherenceRun CheckCoherence(const testing::IkChain& c, testing::ProtocolTargets kind, const IkSolverOptions& options, uint32_t seed,
+                            double min_converged = 0.99) {
   const CoherenceRun r = RunCoherence(c, kind, options, seed);
   EXPECT_GT(r.frames, 100);
-  EXPECT_GE(r.converged, r.frames * 99 / 100) << c.name;
-  std::printf("[ coherence %-24s %-8s ] %d frames, %d converged, largest joint change %.4f rad (path's own %.4f), %.1f us/frame\n",
-              c.name.c_str(), kind == testing::ProtocolTargets::kPose ? "pose" : "position", r.frames, r.converged, r.worst_jump,
-              r.reference_jump, r.total_us / std::max(1, r.frames));
+  EXPECT_GE(r.converged, r.frames * min_converged) << c.name << " seed " << seed;
+  std::printf("[ coherence %-24s %-8s ] seed %u: %d frames, %d converged, %d held back, largest joint change %.4f rad (path's own %.4f), "
+              "%.1f us/frame\n",
+              c.name.c_str(), kind == testing::ProtocolTargets::kPose ? "pose" : "position", seed, r.frames, r.converged, r.held,
+              r.worst_jump, r.reference_jump, r.total_us / std::max(1, r.frames));
   EXPECT_LT(r.worst_jump, 0.1) << c.name << ": largest joint change between frames " << r.worst_jump << " rad over " << r.frames
                                << " frames";
+  return r;
 }
 
-// Many seeds, for tuning (not run by default): RIGSOLVE_IK_COHERENCE_SEEDS=N (20), and
-// RIGSOLVE_IK_LIMIT_AVOIDANCE=rate (IkSolverOptions::limit_avoidance_rate; 0 turns it off).
+// Many seeds, for tuning (not run by default): RIGSOLVE_IK_COHERENCE_SEEDS=N (20), and the options
+// RIGSOLVE_IK_LIMIT_AVOIDANCE (limit_avoidance_rate; 0 turns it off), RIGSOLVE_IK_NULL_SPACE
+// (null_space_avoidance), RIGSOLVE_IK_MAX_JOINT_STEP (max_joint_step), RIGSOLVE_IK_RESTARTS (max_restarts).
 TEST(IkSolverResult, DISABLED_CoherenceSweep) {
   const char* env = std::getenv("RIGSOLVE_IK_COHERENCE_SEEDS");
   const int seeds = env ? std::atoi(env) : 20;
@@ -519,10 +583,13 @@ TEST(IkSolverResult, DISABLED_CoherenceSweep) {
   o.previous_weight = 1e-4;
   o.max_iterations = 200;
   if (const char* rate = std::getenv("RIGSOLVE_IK_LIMIT_AVOIDANCE")) o.limit_avoidance_rate = std::atof(rate);
+  if (const char* v = std::getenv("RIGSOLVE_IK_NULL_SPACE")) o.null_space_avoidance = std::atof(v);
+  if (const char* v = std::getenv("RIGSOLVE_IK_MAX_JOINT_STEP")) o.max_joint_step = std::atof(v);
+  if (const char* v = std::getenv("RIGSOLVE_IK_RESTARTS")) o.max_restarts = std::atoi(v);
   for (auto make : {testing::MakePandaArm, testing::MakeHumanArm}) {
     auto c = make();
     for (auto kind : {testing::ProtocolTargets::kPose, testing::ProtocolTargets::kPosition}) {
-      double worst = 0, ref = 0, us = 0;
+      double worst = 0, ref = 0, us = 0, worst_share = 1;
       int frames = 0, converged = 0, bad = 0;
       for (int sd = 0; sd < seeds; ++sd) {
         const CoherenceRun r = RunCoherence(*c, kind, o, 1000 + sd);
@@ -532,13 +599,18 @@ TEST(IkSolverResult, DISABLED_CoherenceSweep) {
         converged += r.converged;
         us += r.total_us;
         bad += r.worst_jump >= 0.1;
+        worst_share = std::min(worst_share, static_cast<double>(r.converged) / std::max(1, r.frames));
+        std::printf("  seed %d: %d frames, %d converged, %d held back, largest joint change %.4f\n", 1000 + sd, r.frames, r.converged,
+                    r.held, r.worst_jump);
       }
-      std::printf("[ sweep %-24s %-8s ] %d seeds, %d frames, %d converged, worst jump %.4f (path %.4f), seeds over 0.1: %d, %.1f us/frame\n",
-                  c->name.c_str(), kind == testing::ProtocolTargets::kPose ? "pose" : "position", seeds, frames, converged, worst, ref,
-                  bad, us / std::max(1, frames));
+      std::printf("[ sweep %-24s %-8s ] %d seeds, %d frames, %d converged (worst path %.3f), worst jump %.4f (path %.4f), seeds over "
+                  "0.1: %d, %.1f us/frame\n",
+                  c->name.c_str(), kind == testing::ProtocolTargets::kPose ? "pose" : "position", seeds, frames, converged, worst_share,
+                  worst, ref, bad, us / std::max(1, frames));
     }
   }
 }
+
 
 // The human arm and the tail.
 TEST(IkSolverResult, TemporalCoherence) {
@@ -554,8 +626,6 @@ TEST(IkSolverResult, TemporalCoherence) {
 // The Panda-like arm with position targets: its 4-D null space lets limit avoidance keep q4 and q6 off
 // their bounds (without it the arm drifts into them: 10 of these 20 paths jumped, by up to 1.2 rad).
 // Not every path passes: seed 37's worst change is 0.108 rad.
-// Pose targets (a 1-D null space) are not asserted: the wrist can cross its alignment singularity
-// (q6 = pi) onto a branch that later runs into a limit, see ik_solver.h and the issue note.
 TEST(IkSolverResult, TemporalCoherencePanda) {
   IkSolverOptions o;
   o.previous_weight = 1e-4;
@@ -563,6 +633,28 @@ TEST(IkSolverResult, TemporalCoherencePanda) {
   auto panda = testing::MakePandaArm();
   CheckCoherence(*panda, testing::ProtocolTargets::kPosition, o, 36);
   for (uint32_t seed = 1000; seed < 1020; ++seed) CheckCoherence(*panda, testing::ProtocolTargets::kPosition, o, seed);
+}
+
+// ... and with pose targets (a 1-D null space, see ik_solver.h "Temporal coherence"): without the step
+// box 8 of these 20 paths jump, by 0.2 to 3.1 rad, where the piece of the self-motion curve the arm is on
+// dies against the limits. With max_joint_step no joint moves more than 0.08 rad between frames; the
+// frames that glide to another branch report budget_exhausted (about 30 frames per change of branch,
+// up to 15 % of the worst path, 1.7 % of all the frames).
+TEST(IkSolverResult, TemporalCoherencePandaPose) {
+  IkSolverOptions o;
+  o.previous_weight = 1e-4;
+  o.max_iterations = 200;
+  o.max_restarts = 10;  // a new branch when the arm's own dies
+  o.null_space_avoidance = 0.1;
+  o.max_joint_step = 0.08;
+  auto panda = testing::MakePandaArm();
+  int frames = 0, converged = 0;
+  for (uint32_t seed = 1000; seed < 1020; ++seed) {
+    const CoherenceRun r = CheckCoherence(*panda, testing::ProtocolTargets::kPose, o, seed, 0.8);
+    frames += r.frames;
+    converged += r.converged;
+  }
+  EXPECT_GE(converged, frames * 0.97) << converged << " of " << frames << " frames converged";
 }
 
 // ---------------------------------------------------------------------------------------------------

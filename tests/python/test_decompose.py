@@ -126,7 +126,8 @@ def test_defaults_are_the_cpp_defaults():
     d = rigsolve.default_options("decompose")
     # DecomposeOptions in decompose.h.
     assert d == {"num_bones": 0, "method": "lbs", "max_influences": 4, "smoothness": 0.0, "max_iterations": 30,
-                 "tolerance": 1e-4, "patience": 3, "init_iterations": 10, "min_cluster_size": 0, "neighbours": 8,
+                 "tolerance": 1e-4, "patience": 3, "acceleration_depth": 5, "max_bone_swaps": 4,
+                 "init_iterations": 10, "init_oversegment": 2.0, "min_cluster_size": 0, "neighbours": 8,
                  "seed": 0, "hierarchy": False, "root_bone": -1, "hierarchy_iterations": 2,
                  "pose_max_iterations": 50, "num_threads": 1, "triangles": None, "progress": None}
     for name, default in d.items():

@@ -4,7 +4,9 @@
     fit_cli_test.py --rigsolve BIN --data SAMPLES_DIR --out OUT_DIR
 
 Frames come from `rigsolve pose CesiumMan.glb --times A:B:STEP -o DIR/f.obj`; the fitted .glb files are
-played back with `rigsolve pose OUT.glb --times ...` and compared with the frames. Bad input (wrong
+played back with `rigsolve pose OUT.glb --times ...` and compared with the frames. fit-weights also fits
+CesiumMan's weights back from its own walk (LBS and DQS) and compares them with the file's; the error map
+(COLOR_0) is written only with --error-colors, checked in the .glb's JSON chunk. Bad input (wrong
 vertex count, missing frames, a model without skin, too many bones) must exit 1 with one `rigsolve:`
 line. Exits 77 (skipped) when CesiumMan is absent. Python 3 standard library only.
 """
@@ -15,6 +17,7 @@ import json
 import math
 import os
 import shutil
+import struct
 import subprocess
 import sys
 
@@ -39,6 +42,16 @@ def read_obj(path):
 def rmse(a, b):
     s = sum((x - y) ** 2 for p, q in zip(a, b) for x, y in zip(p, q))
     return math.sqrt(s / max(1, len(a)))
+
+
+def glb_attributes(path):
+    """The attribute names of every mesh primitive in a .glb's JSON chunk (io's reader drops COLOR_0)."""
+    with open(path, "rb") as f:
+        data = f.read()
+    length, kind = struct.unpack_from("<II", data, 12)
+    assert kind == 0x4E4F534A, "the first chunk is not JSON"
+    doc = json.loads(data[20:20 + length])
+    return {name for m in doc.get("meshes", []) for p in m["primitives"] for name in p["attributes"]}
 
 
 def diagonal(verts):
@@ -86,7 +99,7 @@ def main():
             return float("inf"), err
         return max(rmse(a, b) for a, b in zip(played, observed)) / diag, ""
 
-    # fit-weights: the model's own frames are reproduced by the fitted weights.
+    # fit-weights: the model's own frames are reproduced by the fitted weights, which are the file's.
     fw = os.path.join(out, "fit_weights.glb")
     report = os.path.join(out, "fit_weights.json")
     rc, so, err = run(args.rigsolve, "fit-weights", model, "--frames", os.path.join(frames_dir, "*.obj"),
@@ -95,14 +108,60 @@ def main():
     if rc == 0:
         r = json.load(open(report))
         check("fit-weights report", r["rmse_relative"] < 1e-5 and len(r["vertex_rmse"]) == len(observed[0]), str(r.get("rmse_relative")))
+        check("fit-weights report: one iteration without smoothing",
+              [i["stage"] for i in r["iterations"]] == ["first_pass"] and r["iterations"][-1]["rmse"] == r["rmse"],
+              str(r["iterations"]))
+        c = r["compare_file_weights"]
+        # The frames are the file's weights skinned (float OBJ), so the fit finds them again: a 1e-8-of-the-
+        # diagonal fit, weights within 1e-4 (measured 1.4e-5 on 61 frames), the same dominant joint everywhere.
+        check("fit-weights matches the file's weights",
+              c["rmse_fitted_relative"] < 1e-6 and c["rmse_file_weights_relative"] < 1e-6 and
+              c["max_abs_difference"] < 1e-4 and c["mean_abs_difference"] <= c["max_abs_difference"] and
+              c["same_dominant_joint_fraction"] == 1.0 and c["rmse_fitted"] == r["rmse"] and
+              c["rmse_file_weights"] == r["rmse_before"], json.dumps(c))
+        check("fit-weights summary line", "against the file's weights" in so, so)
+        check("fit-weights: no COLOR_0 without --error-colors", "COLOR_0" not in glb_attributes(fw), str(glb_attributes(fw)))
         e, err = playback(fw, "fw_play")
         check("fit-weights playback reproduces the frames", e < 1e-5, f"{e} {err}")
+    # With smoothing: the RMSE after the first pass, then after each sweep; the error map on request.
+    fws = os.path.join(out, "fit_weights_smooth.glb")
+    rep_s = os.path.join(out, "fit_weights_smooth.json")
+    rc, so, err = run(args.rigsolve, "fit-weights", model, "--frames", os.path.join(frames_dir, "*.obj"),
+                      "--fps", str(FPS), "--smooth", "1e-4", "--error-colors", "-o", fws, "--report", rep_s)
+    check("fit-weights --smooth runs", rc == 0 and os.path.exists(fws), err)
+    if rc == 0:
+        r = json.load(open(rep_s))
+        its = r["iterations"]
+        check("fit-weights --smooth: RMSE per sweep",
+              r["sweeps"] >= 1 and len(its) == r["sweeps"] + 1 and its[0]["stage"] == "first_pass" and
+              all(i["stage"] == "sweep" for i in its[1:]) and its[-1]["rmse"] == r["rmse"] and
+              its[0]["rmse"] < its[-1]["rmse"],  # smoothing trades accuracy on the frames for smooth weights
+              json.dumps(its[:3]))
+        check("fit-weights --error-colors writes COLOR_0", "COLOR_0" in glb_attributes(fws), str(glb_attributes(fws)))
+    # DQS: frames skinned by DQS with the file's weights, fitted back with DQS.
+    dqs_dir = os.path.join(out, "frames_dqs")
+    os.makedirs(dqs_dir)
+    rc, _, err = run(args.rigsolve, "pose", model, "--times", times, "--method", "dqs", "-o", os.path.join(dqs_dir, "f.obj"))
+    check("pose --method dqs writes the frames", rc == 0, err)
+    fwd = os.path.join(out, "fit_weights_dqs.glb")
+    rep_d = os.path.join(out, "fit_weights_dqs.json")
+    rc, so, err = run(args.rigsolve, "fit-weights", model, "--frames", os.path.join(dqs_dir, "*.obj"), "--fps", str(FPS),
+                      "--method", "dqs", "-o", fwd, "--report", rep_d)
+    check("fit-weights --method dqs runs", rc == 0 and os.path.exists(fwd), err)
+    if rc == 0:
+        c = json.load(open(rep_d))["compare_file_weights"]
+        # The file's weights give ~1e-9 of the diagonal; the DQS fit, started from the LBS answer, ends in a
+        # worse local minimum at a few dozen vertices (61 frames: 1.4e-4 of the diagonal, see docs/fitting.md).
+        check("fit-weights --method dqs against the file's weights",
+              c["rmse_file_weights_relative"] < 1e-6 and c["rmse_fitted_relative"] < 1e-3 and
+              c["same_dominant_joint_fraction"] > 0.99 and 0 <= c["mean_abs_difference"] <= c["max_abs_difference"] <= 1,
+              json.dumps(c))
     # decompose, free bones and with a hierarchy.
     for hierarchy in (False, True):
         tag = "hierarchy" if hierarchy else "free"
         glb = os.path.join(out, f"decompose_{tag}.glb")
         rep = os.path.join(out, f"decompose_{tag}.json")
-        extra = ["--hierarchy"] if hierarchy else []
+        extra = ["--hierarchy", "--error-colors"] if hierarchy else []
         rc, so, err = run(args.rigsolve, "decompose", "--rest", frames[0], "--frames", os.path.join(frames_dir, "*.obj"),
                           "--bones", "6", "--max-iterations", "8", "--fps", str(FPS), *extra, "-o", glb, "--report", rep)
         check(f"decompose ({tag}) runs", rc == 0 and os.path.exists(glb), err)
@@ -115,6 +174,8 @@ def main():
         check(f"decompose ({tag}) playback matches its report", abs(e - r["rmse_relative"]) < 0.2 * r["rmse_relative"] + 1e-6 or e < 0.01,
               f"played {e} report {r['rmse_relative']} {err}")
         check(f"decompose ({tag}) error is small", e < 0.01, str(e))
+        check(f"decompose ({tag}): COLOR_0 only with --error-colors", ("COLOR_0" in glb_attributes(glb)) == hierarchy,
+              str(glb_attributes(glb)))
 
     # Bad input: exit 1 and one message line naming the problem.
     def bad(name, needle, *cmd):

@@ -1,10 +1,11 @@
 // rigsolve decompose --rest REST.obj --frames 'DIR/*.obj' --bones N [--hierarchy] [--method lbs|dqs]
 //   [--max-influences 4] [--max-iterations 30] [--fps 30] [--seed 0] [--threads N] -o OUT.glb [--report R.json]
+//   [--error-colors]
 //
 // Bones, weights and per-frame transforms from a mesh sequence alone (fitting/decompose.h); with
 // --hierarchy a joint tree inferred from the bones and the poses re-fitted with it. Writes a skinned,
 // animated .glb (frame i at time i / fps), so that `rigsolve pose OUT.glb --times 0:(F-1)/fps:1/fps
-// [--method dqs]` reproduces the frames.
+// [--method dqs]` reproduces the frames. --error-colors adds the per-vertex RMSE as COLOR_0 (ErrorColors).
 #include <chrono>
 #include <cstdio>
 #include <string>
@@ -14,6 +15,7 @@
 #include "commands.h"
 #include "fit_report.h"
 #include "rigsolve/fitting/decompose.h"
+#include "rigsolve/io/gltf_rigged_mesh.h"
 #include "rigsolve/io/obj.h"
 
 namespace rigsolve::cli {
@@ -70,27 +72,17 @@ int RunDecompose(const DecomposeOptions& options) {
 
   std::vector<double> times(nf);
   for (int f = 0; f < nf; ++f) times[f] = f / options.fps;
-  Result<Animation> animation = AnimationFromPoses(result.skeleton, times, result.poses, "decompose");
-  if (!animation.ok()) return Fail(options.rest + ": " + animation.status().message());
-  GltfDocument out;
-  out.skins.push_back({"decomposition", result.skeleton, {}});
-  Mesh mesh;
-  mesh.name = "decomposed";
-  mesh.skin = 0;
   MeshPrimitive prim;
   prim.positions = rest->positions;
   prim.indices = rest->indices;
   prim.weights = result.weights;
-  prim.influence_sets = (result.weights.influences + 3) / 4;
-  prim.colors = ErrorColors(report.vertex_rmse);  // the error map: blue exact, red the worst vertex
-  mesh.primitives.push_back(std::move(prim));
-  out.meshes.push_back(std::move(mesh));
-  out.animations.push_back(std::move(*animation));
-  GltfWriteOptions write;
-  write.influence_sets = (result.weights.influences + 3) / 4;
+  if (options.error_colors) prim.colors = ErrorColors(report.vertex_rmse);
+  Result<GltfDocument> out = RiggedMeshDocument(result.skeleton, std::move(prim), times, result.poses, "decomposition");
+  if (!out.ok()) return Fail(options.rest + ": " + out.status().message());
+  const GltfWriteOptions write = AllInfluencesWriteOptions(*out);
   std::vector<std::string> inputs = seq->files;
   inputs.push_back(options.rest);
-  if (Status s = WriteFileAtomically(options.output, inputs, [&](const std::string& temp) { return WriteGlb(temp, out, write); }); !s.ok()) {
+  if (Status s = WriteFileAtomically(options.output, inputs, [&](const std::string& temp) { return WriteGlb(temp, *out, write); }); !s.ok()) {
     return Fail(s.message());
   }
   if (options.method == "dqs") std::printf("decompose: fitted for DQS; play back with `rigsolve pose --method dqs`\n");

@@ -1,10 +1,12 @@
 // rigsolve fit-weights MODEL.glb --frames 'DIR/*.obj' [--animation N|NAME] [--method lbs|dqs] [--fps 30]
-//   [--max-influences 4] [--smooth 1e-4] [--threads N] -o OUT.glb [--report R.json]
+//   [--max-influences 4] [--smooth 1e-4] [--threads N] -o OUT.glb [--report R.json] [--error-colors]
 //
 // Skinning weights (fitting/weight_fit.h) from the model's skeleton, its animation sampled at i / fps
 // for OBJ frame i, and the observed frames (in the vertex order `rigsolve pose -o OUT.obj` writes, see
 // io/mesh_sequence.h). Writes the model with the fitted weights (k > 4 as two JOINTS/WEIGHTS sets) and its
-// animation, so that `rigsolve pose OUT.glb --times 0:(F-1)/fps:1/fps` reproduces the frames.
+// animation, so that `rigsolve pose OUT.glb --times 0:(F-1)/fps:1/fps` reproduces the frames. The file's
+// own weights are the fit's start; the fitted ones are compared with them (CompareWeights, and the RMSE
+// each gives on the frames). --error-colors adds the per-vertex RMSE as COLOR_0 (ErrorColors).
 #include <chrono>
 #include <cstdio>
 #include <string>
@@ -15,6 +17,7 @@
 #include "fit_report.h"
 #include "posing.h"
 #include "rigsolve/fitting/weight_fit.h"
+#include "rigsolve/io/gltf_rigged_mesh.h"
 #include "rigsolve/rig/fk.h"
 
 namespace rigsolve::cli {
@@ -69,6 +72,11 @@ int RunFitWeights(const FitWeightsOptions& options) {
   std::printf("fit-weights: %d vertices, %d frames, %s, rmse %.3g -> %.3g (%.3g of the diagonal), max %.3g, %s, %.2f s\n",
               nv, nf, options.method.c_str(), report.rmse_before, report.rmse_after, report.rmse_after / diagonal,
               report.max_error, WeightFitTerminationName(report.termination), report.time_seconds);
+  const WeightComparison compare = CompareWeights(weights, model->mesh.weights, skeleton.num_joints());
+  std::printf("fit-weights: against the file's weights: |dw| mean %.3g, max %.3g (dense %d x %d), row L1 mean %.3g, "
+              "same dominant joint at %.1f%% of vertices; rmse file %.3g, fitted %.3g\n",
+              compare.mean_abs_difference, compare.max_abs_difference, nv, skeleton.num_joints(), compare.mean_row_l1,
+              100 * compare.same_dominant_fraction, report.rmse_before, report.rmse_after);
 
   GltfDocument out = model->doc;
   for (const SkinnedMeshSet::Part& part : model->mesh.parts) {
@@ -81,12 +89,12 @@ int RunFitWeights(const FitWeightsOptions& options) {
     }
     MeshPrimitive& prim = out.meshes[part.mesh].primitives[part.primitive];
     prim.weights = std::move(w);
-    // The error map: blue exact, red the worst vertex of the whole mesh.
-    prim.colors = ErrorColors(report.vertex_rmse).middleRows(part.first_vertex, part.num_vertices);
+    if (options.error_colors) {  // blue exact, red the worst vertex of the whole mesh
+      prim.colors = ErrorColors(report.vertex_rmse).middleRows(part.first_vertex, part.num_vertices);
+    }
     prim.influence_sets = (weights.influences + 3) / 4;
   }
-  GltfWriteOptions write;
-  write.influence_sets = (weights.influences + 3) / 4;
+  const GltfWriteOptions write = AllInfluencesWriteOptions(out);
   std::vector<std::string> inputs = seq->files;
   inputs.push_back(options.file);
   if (Status s = WriteFileAtomically(options.output, inputs, [&](const std::string& temp) { return WriteGlb(temp, out, write); }); !s.ok()) {
@@ -94,14 +102,25 @@ int RunFitWeights(const FitWeightsOptions& options) {
   }
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   if (!options.report.empty()) {
+    nlohmann::json iterations = nlohmann::json::array();
+    for (size_t i = 0; i < report.sweep_rmse.size(); ++i) {
+      iterations.push_back({{"stage", i == 0 ? "first_pass" : "sweep"}, {"iteration", i},
+                            {"rmse", report.sweep_rmse[i]}, {"rmse_relative", report.sweep_rmse[i] / diagonal}});
+    }
+    const nlohmann::json compare_json = {
+        {"mean_abs_difference", compare.mean_abs_difference}, {"max_abs_difference", compare.max_abs_difference},
+        {"mean_row_l1", compare.mean_row_l1}, {"same_dominant_joint_fraction", compare.same_dominant_fraction},
+        {"rmse_file_weights", report.rmse_before}, {"rmse_fitted", report.rmse_after},
+        {"rmse_file_weights_relative", report.rmse_before / diagonal}, {"rmse_fitted_relative", report.rmse_after / diagonal}};
     nlohmann::json json = {{"model", options.file}, {"frames", seq->files.size()}, {"vertices", nv},
                            {"method", options.method}, {"max_influences", options.max_influences},
                            {"smooth", options.smooth}, {"fps", options.fps}, {"diagonal", report.bbox_diagonal},
                            {"rmse_before", report.rmse_before}, {"rmse", report.rmse_after},
                            {"rmse_relative", report.rmse_after / diagonal}, {"max_error", report.max_error},
                            {"termination", WeightFitTerminationName(report.termination)}, {"sweeps", report.sweeps},
-                           {"iterations", report.iterations}, {"degenerate_vertices", report.num_degenerate},
-                           {"pruned_vertices", report.num_pruned},
+                           {"solver_iterations", report.iterations}, {"degenerate_vertices", report.num_degenerate},
+                           {"pruned_vertices", report.num_pruned}, {"iterations", iterations},
+                           {"compare_file_weights", compare_json},
                            {"timings", {{"fit_seconds", report.time_seconds}, {"total_seconds", seconds}}},
                            {"vertex_rmse", report.vertex_rmse}};
     if (Status s = WriteJsonReport(options.report, inputs, json); !s.ok()) return Fail(s.message());

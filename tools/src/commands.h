@@ -86,6 +86,7 @@ struct FitWeightsOptions {
   int threads = 1;
   std::string output;               // OUT.glb
   std::string report;               // R.json, optional
+  bool error_colors = false;        // write the per-vertex RMSE as COLOR_0 (fit_report.h ErrorColors)
 };
 int RunFitWeights(const FitWeightsOptions& options);
 
@@ -103,6 +104,7 @@ struct DecomposeOptions {
   int threads = 1;
   std::string output;               // OUT.glb
   std::string report;               // R.json, optional
+  bool error_colors = false;        // write the per-vertex RMSE as COLOR_0 (fit_report.h ErrorColors)
 };
 int RunDecompose(const DecomposeOptions& options);
 

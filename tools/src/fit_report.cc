@@ -71,6 +71,36 @@ Points3d ErrorColors(std::span<const double> errors, double scale) {
   return colors;
 }
 
+WeightComparison CompareWeights(const SkinWeights& fitted, const SkinWeights& reference, int num_joints) {
+  WeightComparison c;
+  const int nv = fitted.num_vertices();
+  if (nv == 0 || num_joints <= 0) return c;
+  std::vector<double> a(num_joints), b(num_joints);
+  auto dense = [num_joints](const SkinWeights& w, int v, std::vector<double>* row) {
+    std::fill(row->begin(), row->end(), 0.0);
+    for (int i = 0; i < w.influences; ++i) {
+      if (w.joint(v, i) < num_joints) (*row)[w.joint(v, i)] += w.weight(v, i);
+    }
+    return static_cast<int>(std::max_element(row->begin(), row->end()) - row->begin());
+  };
+  double sum = 0;
+  int same = 0;
+  for (int v = 0; v < nv; ++v) {
+    same += dense(fitted, v, &a) == dense(reference, v, &b);
+    double row = 0;
+    for (int j = 0; j < num_joints; ++j) {
+      const double d = std::abs(a[j] - b[j]);
+      row += d;
+      c.max_abs_difference = std::max(c.max_abs_difference, d);
+    }
+    sum += row;
+  }
+  c.mean_row_l1 = sum / nv;
+  c.mean_abs_difference = sum / (static_cast<double>(nv) * num_joints);
+  c.same_dominant_fraction = static_cast<double>(same) / nv;
+  return c;
+}
+
 Status WriteJsonReport(const std::string& path, const std::vector<std::string>& inputs, const nlohmann::json& json) {
   return WriteFileAtomically(path, inputs, [&](const std::string& temp) -> Status {
     std::ofstream out(temp);

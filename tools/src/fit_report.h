@@ -1,5 +1,6 @@
 // What the fitting commands (fit-pose, fit-weights, decompose) share: loading a one-skin model and its
-// observed frames, a progress bar on a terminal, and writing JSON reports atomically.
+// observed frames, a progress bar on a terminal, the error map, comparing fitted weights with a file's,
+// and writing JSON reports atomically.
 #pragma once
 
 #include <nlohmann/json.hpp>
@@ -11,6 +12,7 @@
 #include "rigsolve/io/gltf.h"
 #include "rigsolve/io/mesh_sequence.h"
 #include "rigsolve/rig/status.h"
+#include "rigsolve/skin/skin_weights.h"
 
 namespace rigsolve::cli {
 
@@ -44,6 +46,16 @@ class ProgressBar {
 // Per-vertex errors as colours for COLOR_0 (an error map a viewer shows): blue at 0, through green and
 // yellow, to red at `scale` and beyond (scale <= 0: the largest error).
 Points3d ErrorColors(std::span<const double> errors, double scale = 0);
+
+// Fitted weights against reference weights (a model file's own), both V x k (any k each) over the same J
+// joints, compared as dense V x J rows.
+struct WeightComparison {
+  double mean_abs_difference = 0;      // mean of |fitted − reference| over the V x J entries
+  double max_abs_difference = 0;       // the largest of them
+  double mean_row_l1 = 0;              // mean over vertices of Σ_j |fitted − reference| (0 .. 2)
+  double same_dominant_fraction = 0;   // vertices whose largest weight is on the same joint (0 .. 1)
+};
+WeightComparison CompareWeights(const SkinWeights& fitted, const SkinWeights& reference, int num_joints);
 
 // Writes `json` (2-space indented) to `path` atomically, refusing to overwrite any of `inputs`.
 Status WriteJsonReport(const std::string& path, const std::vector<std::string>& inputs, const nlohmann::json& json);

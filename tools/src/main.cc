@@ -78,6 +78,10 @@ int main(int argc, char** argv) {
   fit_pose_cmd->add_option("-o,--output", fit_pose.output, "OUT.glb: the model with the fitted animation")->required();
   fit_pose_cmd->add_option("--report", fit_pose.report, "R.json: per-frame errors, status, iterations, time");
 
+  // fit-weights and decompose: the error map (fit_report.h ErrorColors).
+  constexpr const char* kErrorColorsHelp =
+      "Write each vertex's RMSE over the frames as COLOR_0: blue at 0, cyan, green, yellow, red at the worst vertex "
+      "(linear ramp in four equal steps)";
   FitWeightsOptions fit_weights;
   CLI::App* fit_weights_cmd = app.add_subcommand("fit-weights", "Fit skinning weights to observed OBJ frames of an animated model (docs/fitting.md)");
   fit_weights_cmd->add_option("file", fit_weights.file, ".gltf or .glb file with one skin and an animation")->required();
@@ -89,7 +93,8 @@ int main(int argc, char** argv) {
   fit_weights_cmd->add_option("--smooth", fit_weights.smooth, "Laplacian smoothness weight")->check(CLI::NonNegativeNumber)->capture_default_str();
   fit_weights_cmd->add_option("--threads", fit_weights.threads, "Threads")->check(CLI::PositiveNumber)->capture_default_str();
   fit_weights_cmd->add_option("-o,--output", fit_weights.output, "OUT.glb: the model with the fitted weights")->required();
-  fit_weights_cmd->add_option("--report", fit_weights.report, "R.json: RMSE, per-vertex error, timings");
+  fit_weights_cmd->add_option("--report", fit_weights.report, "R.json: per-sweep RMSE, per-vertex error, the file's weights compared, timings");
+  fit_weights_cmd->add_flag("--error-colors", fit_weights.error_colors, kErrorColorsHelp);
 
   DecomposeOptions decompose;
   CLI::App* decompose_cmd = app.add_subcommand("decompose", "Decompose a mesh sequence into bones, weights and (with --hierarchy) a skeleton");
@@ -106,6 +111,7 @@ int main(int argc, char** argv) {
   decompose_cmd->add_option("--threads", decompose.threads, "Threads")->check(CLI::PositiveNumber)->capture_default_str();
   decompose_cmd->add_option("-o,--output", decompose.output, "OUT.glb: skeleton, weights and animation")->required();
   decompose_cmd->add_option("--report", decompose.report, "R.json: per-iteration RMSE, per-vertex error, joint drift, timings");
+  decompose_cmd->add_flag("--error-colors", decompose.error_colors, kErrorColorsHelp);
 
   DemoOptions demo;
   CLI::App* demo_cmd = app.add_subcommand("demo", "Generate a skinned character, pose it and write .glb files");

@@ -23,12 +23,28 @@
 //    squared error, as k-means++ draws — then k-means-like iterations assign every vertex to the bone
 //    whose rigid transforms best explain its trajectory and refit each bone by weighted Kabsch per
 //    frame. Clusters smaller than `min_cluster_size` or whose points are collinear are pruned (their
-//    vertices reassigned) and the splitting goes on until `num_bones` bones. Deterministic for a seed.
+//    vertices reassigned). Splitting overshoots to init_oversegment x num_bones clusters, then the pair
+//    of clusters (sharing a mesh edge or rest neighbours) whose union's rigid fit raises the error
+//    least is merged, until `num_bones`: undoing a split that cut one rigid part in two costs nothing,
+//    so the bones that remain follow the parts. Deterministic for a seed.
 // 2. Alternation: FitWeights (weight_fit.h, from the current transforms, k influences, smoothness) then
 //    FitTransforms (transform_fit.h, warm-started), RMSE after each iteration through `progress`
 //    (false stops). Stops after max_iterations, or once the RMSE has improved by less than
-//    `tolerance` (relative) for `patience` iterations in a row. A bone that loses every weight is
-//    re-seeded at the worst-explained vertex's neighbourhood, so no bone is lost.
+//    `tolerance` (relative) for `patience` iterations in a row. Three things keep it fast and out of
+//    local minima:
+//    - the weight fit prices, at each vertex, only the bones weighted at the vertex, its mesh
+//      neighbours and its 8 nearest rest neighbours (every bone on every fifth iteration and after a
+//      re-seed or swap), so its cost does not grow with the bone count;
+//    - Anderson acceleration (acceleration_depth iterations of history) extrapolates the transforms
+//      from the last iterations, which the alternation alone approaches only linearly; an
+//      extrapolation whose weight fit ends above the last plain iterate's error is dropped;
+//    - a bone explaining less than 5 % of an even share of the vertices is re-seeded at the worst
+//      vertex's neighbourhood; and when progress is slow (under 5 % over 3 iterations) while the error
+//      concentrates in one bone's region (its RMS above twice the overall), the bone another bone
+//      replaces most cheaply (Σ_v w² Σ_f |(T_b − T_c) p_v|²) hands its weight over and is re-seeded at
+//      the worst vertex: a trial of 5 iterations, kept when the RMSE falls by 2 %, else undone (at
+//      most max_bone_swaps trials). This undoes the typical SSDR local minimum, one rigid part covered
+//      by two bones while two parts share one.
 // 3. Hierarchy (option): for every pair of bones (a, b) that share vertices, the joint point c minimising
 //    the drift Σ_f |T_a^f c − T_b^f c|² (linear least squares, 3 unknowns, with a small pull towards the
 //    shared vertices' centroid for the directions the motion leaves free, e.g. a hinge's axis); the tree
@@ -84,7 +100,10 @@ struct DecomposeOptions {
   int max_iterations = 30;                     // alternations, >= 1
   double tolerance = 1e-4;                     // relative RMSE improvement that counts as progress, >= 0
   int patience = 3;                            // iterations without progress before stopping, >= 1
+  int acceleration_depth = 5;                  // Anderson acceleration's history (0: off), 0 .. 20
+  int max_bone_swaps = 4;                      // bone swap trials out of local minima (0: off), >= 0
   int init_iterations = 10;                    // k-means iterations per split, >= 1
+  double init_oversegment = 2;                 // clusters split before merging down to B, x B, in [1, 8]
   int min_cluster_size = 0;                    // 0: max(4, V / (20 B)); else >= 1
   int neighbours = 8;                          // nearest rest neighbours per vertex without triangles, >= 1
   uint64_t seed = 0;
@@ -114,6 +133,8 @@ struct DecomposeReport {
   std::vector<double> vertex_rmse;   // V, final, over the frames
   int num_bones_used = 0;            // bones with some weight at the end
   int num_reseeded = 0;              // bones re-seeded during the alternation
+  int num_rejected_extrapolations = 0;  // Anderson steps dropped because they raised the error
+  int num_bone_swaps = 0;            // bone swaps kept (each lowered the error by 2 % or more)
   bool stopped = false;              // the progress callback asked to stop
   // Hierarchy: per joint (skeleton order), the RMS over frames of |T_parent c − T_child c| with the free
   // transforms before constraining (0 for the root), and its maximum. Constrained, it is 0 by construction.

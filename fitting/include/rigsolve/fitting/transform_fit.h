@@ -18,16 +18,21 @@
 // 1. Start: `initial` when given; else each bone's weighted Kabsch fit of its vertices as if they were
 //    rigidly attached (weights w_vj c_v).
 // 2. SSDR sweeps (LBS model): bone by bone, the others fixed, the exact minimiser of that bone alone —
-//    the contributions of the other bones subtracted, q_v = o_v − Σ_{i≠j} w_vi M_i p_v, leaves
-//    Σ_v c_v w_vj² |q_v / w_vj − M_j p_v|²: a weighted Procrustes problem solved in closed form (Kabsch
-//    by SVD of the weighted cross-covariance, with the reflection guard R = U diag(1, 1, det(U Vᵀ)) Vᵀ, so
-//    mirrored data give the best rotation, never a reflection). Each update lowers the error.
-//    Sweeps stop after max_sweeps or when the error falls by less than sweep_tolerance (relative).
+//    the contributions of the other bones subtracted, a weighted Procrustes problem solved in closed
+//    form (Kabsch by SVD with the reflection guard R = U diag(1, 1, det(U Vᵀ)) Vᵀ, so mirrored data give
+//    the best rotation, never a reflection). Each update lowers the error. Sweeps stop after max_sweeps
+//    or when the error falls by less than sweep_tolerance (relative).
 // 3. Refinement (refine, default on): Levenberg–Marquardt over all bones of the frame together (6 per
 //    bone: a rotation increment R ← exp(ω) R and a translation increment), which converges
-//    quadratically where the sweeps crawl (vertices shared by bones couple the updates). The Jacobian is
-//    analytic for LBS. The normal equations are dense, 6J x 6J: refinement is skipped above
-//    kMaxRefineJoints joints.
+//    quadratically where the sweeps crawl (vertices shared by bones couple the updates). The normal
+//    equations are dense, 6J x 6J: refinement is skipped above kMaxRefineJoints joints.
+// Cost. The LBS error of a frame is a quadratic form in the bones' 3 x 4 matrices A = [A_0 .. A_J-1]:
+// E(A) = tr(A G Aᵀ) − 2 tr(A Cᵀ) + S, with the Gram matrix G = Σ_v c_v x_v x_vᵀ (x_v's block j =
+// w_vj [p_v; 1]) shared by every frame and C, S one pass over the frame's vertices. The sweeps and the
+// LM steps (gradient and Gauss–Newton Hessian in closed form from G, A and C) therefore cost O(J²) per
+// frame, not O(V): a frame costs three passes over its vertices (C, and the error before and after)
+// whatever the number of sweeps and iterations. (Coordinates are centred on the rest and frame centroids, so the
+// quadratic form keeps its precision.)
 // DQS: the sweeps use the LBS model (the closed form needs linearity) and give the initial guess; the
 // refinement then minimises the DQS error itself, with a central-difference Jacobian per bone (only the
 // vertices a bone influences are re-evaluated). With refine off, DQS returns the LBS answer.

@@ -105,6 +105,7 @@ struct WeightFitOptions {
   int max_sweeps = 20;           // Gauss–Seidel sweeps when smoothing (>= 1)
   double sweep_tolerance = 1e-6; // stop sweeping when no weight changes by more than this
   int max_dqs_iterations = 30;   // LM iterations per vertex and DQS solve (>= 1)
+  bool report_rmse_before = true;  // false: report.rmse_before is 0 (saves a pass over every vertex and frame)
   int num_threads = 1;           // >= 1; a pool of this size is made per call unless `runner` is set
   ParallelRunner* runner = nullptr;  // optional: run on this pool (num_threads tasks at a time)
   // Called on the calling thread between batches of vertices with the fraction done (0 .. 1); returning
@@ -127,6 +128,11 @@ struct WeightFitReport {
   // unweighted by confidence. Before: with `initial` when given, else each vertex bound rigidly to its
   // best single joint. After: with the returned (float) weights.
   double rmse_before = 0, rmse_after = 0;
+  // The RMSE (as rmse_after) after the first pass (LBS, then DQS) and after each Gauss–Seidel sweep:
+  // 1 + sweeps entries, the last equal to rmse_after (one entry without smoothing; after a cancel inside
+  // a sweep, one more: the partly swept weights'). Costs one error evaluation (F skinned points per
+  // vertex) per sweep: about 2% of the fit time (CesiumMan, 30 frames, 20 sweeps).
+  std::vector<double> sweep_rmse;
   double max_error = 0;          // largest |skinned − observed| over vertices and frames, after
   double bbox_diagonal = 0;      // s, of the rest mesh
   std::vector<double> vertex_rmse;  // V, after, over the frames

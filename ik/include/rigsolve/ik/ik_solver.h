@@ -71,9 +71,24 @@
 // little towards the middle of its range, so that the regularised minimum slides along the null space
 // away from the bound, by at most limit_avoidance_rate of the half-range per frame; the unregularised
 // polish then only removes the small bias. Cold starts (rest, mid-range) and solves without
-// previous_weight are unchanged. It cannot undo a change of branch through a singularity (a wrist whose
-// axes align), after which the new branch may still run into a limit: with a pose target (a 1-D null
-// space) the Panda-like arm still jumps on some long random paths.
+// previous_weight are unchanged. That is enough with position targets on the Panda-like arm (a 4-D null
+// space), not with pose targets (a 1-D null space: the self-motion of the arm is a curve, cut by the
+// limits into pieces). There, the centre shift also pulls along the Jacobian's weak directions (its
+// damping, previous_weight, is of the order of the smallest squared singular value, 1e-4), so larger
+// rates jump more; null_space_avoidance instead steps the start along the exact null space (damped at
+// 1e-8 of trace(J Jᵀ)) down a barrier that grows without bound at the limits. Both only slow the drift:
+// as the target moves, the piece of the self-motion curve the arm is on can shrink to nothing against
+// the limits (on the 20 long random paths of the tests, 6 of 20 do, after the arm passed near a wrist or
+// shoulder alignment, q6 = 0 or pi, q2 = 0, onto a piece other than the path's own), and no local rule
+// knows in advance which piece lasts. So with pose targets a jump can still come, and max_joint_step
+// turns it into a glide: the answer stays within the step of the last frame, the frames of the glide
+// report budget_exhausted with their errors, and the solve, warm-started from the solution the ordinary
+// solve found (kept in the solver while each call starts from the pose the last one returned), goes on
+// to the same branch until it is within reach. max_restarts > 0 helps it find one when the branch dies.
+// Measured on those 20 pose paths (previous_weight 1e-4, 200 iterations, max_joint_step 0.08,
+// null_space_avoidance 0.1, max_restarts 10): no joint moves more than 0.08 rad between frames, 98.3 %
+// of the frames converge (the worst path 85 %: six branch changes of about 30 frames each); without the
+// step box 8 of the 20 paths jump by 0.2 to 3.1 rad.
 //
 // Report (ik_target.h): per-target errors by EvaluateTargets (the one measure every solver reports);
 // status converged (every weighted target within tolerance: max errors <= position_tolerance,
@@ -148,6 +163,19 @@ struct IkSolverOptions {
   // about that much per frame (0.02 of the Panda's q1 half-range of 2.9 rad: 0.058 rad).
   double limit_avoidance_rate = 0.02;
   double limit_avoidance_margin = 0.6;
+  // Null-space limit avoidance for warm starts (IkStart::kPose with previous_weight > 0; fewer residual
+  // rows than parameters; see above): before the solve, the start moves along the null space of the
+  // targets' Jacobian down the gradient of the barrier Σ 1 / (1 - tᵢ²) over the bounded parameters (tᵢ in
+  // [-1, 1] across the range), by null_space_avoidance (>= 0; 0 turns it off) times the projected
+  // gradient, at most null_space_avoidance_step (> 0; radians for rotations) per parameter and frame.
+  double null_space_avoidance = 0;
+  double null_space_avoidance_step = 0.02;
+  // Per-frame step box for warm starts (IkStart::kPose, the default backend; >= 0, 0 turns it off): no
+  // rotation parameter moves more than max_joint_step (radians for hinge, Euler, ball and twist) from the
+  // pose passed in. When the targets cannot be met within it, the answer moves towards the ordinary
+  // solve's answer by that much, status budget_exhausted ("per-frame joint step ... spent"); the next
+  // solves, started from the pose returned, go on towards the same solution (see above).
+  double max_joint_step = 0;
 
   // Levenberg-Marquardt, as in ceres::Solver::Options.
   // > 0; an attempt's first damping is the inverse. Ceres' default is 1e4 (nearly a Gauss-Newton first
