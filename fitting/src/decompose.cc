@@ -5,9 +5,11 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <map>
 #include <memory>
 #include <numeric>
 #include <random>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -287,51 +289,97 @@ int PickSeed(const Clustering& c, std::span<const int> members, std::span<const 
 // and merging comes back: a split that cut one rigid part in two costs nothing to undo, while two
 // parts a split never separated would stay merged.
 void MergeDown(const Context& ctx, int target, Clustering* c) {
-  while (static_cast<int>(c->bones.size()) > target) {
-    const int nb = static_cast<int>(c->bones.size());
-    const std::vector<std::vector<int>> m = Members(*c);
-    std::vector<uint8_t> adjacent(static_cast<size_t>(nb) * nb, 0);
-    for (int v = 0; v < ctx.num_vertices; ++v) {
-      for (int u : ctx.neighbours[v]) {
-        const int a = c->label[v], b = c->label[u];
-        if (a != b) adjacent[static_cast<size_t>(std::min(a, b)) * nb + std::max(a, b)] = 1;
-      }
+  const int nb = static_cast<int>(c->bones.size());
+  if (nb <= target) return;
+  std::vector<std::vector<int>> m = Members(*c);
+  std::vector<std::set<int>> adjacent(nb);
+  for (int v = 0; v < ctx.num_vertices; ++v) {
+    for (int u : ctx.neighbours[v]) {
+      const int a = c->label[v], b = c->label[u];
+      if (a != b) adjacent[a].insert(b), adjacent[b].insert(a);
     }
-    std::vector<std::pair<int, int>> pairs;
-    for (int a = 0; a < nb; ++a) {
-      for (int b = a + 1; b < nb; ++b) {
-        if (adjacent[static_cast<size_t>(a) * nb + b]) pairs.emplace_back(a, b);
-      }
-    }
-    if (pairs.empty()) {
-      for (int a = 0; a < nb; ++a) {
-        for (int b = a + 1; b < nb; ++b) pairs.emplace_back(a, b);
-      }
-    }
-    std::vector<double> own(nb, 0.0);
-    for (int v = 0; v < ctx.num_vertices; ++v) own[c->label[v]] += c->error[v];
-    std::vector<double> cost(pairs.size());
-    std::vector<std::vector<Affine3<double>>> fits(pairs.size());
+  }
+  std::vector<double> own(nb, 0.0);
+  for (int v = 0; v < ctx.num_vertices; ++v) own[c->label[v]] += c->error[v];
+  // The cost of merging a pair, cached; after a merge only the merged cluster's pairs are re-evaluated.
+  struct Candidate {
+    double cost = 0;
+    std::vector<Affine3<double>> fit;
+  };
+  std::map<std::pair<int, int>, Candidate> cache;
+  auto evaluate = [&](const std::vector<std::pair<int, int>>& pairs) {
+    std::vector<Candidate> out(pairs.size());
     ctx.ParallelFor(static_cast<int>(pairs.size()), [&](int i) {
       const auto [a, b] = pairs[i];
       std::vector<int> both = m[a];
       both.insert(both.end(), m[b].begin(), m[b].end());
-      fits[i] = FitRigid(ctx, both);
+      out[i].fit = FitRigid(ctx, both);
       double e = 0;
-      for (int v : both) e += TrajectoryError(ctx, fits[i], v);
-      cost[i] = e - own[a] - own[b];
+      for (int v : both) e += TrajectoryError(ctx, out[i].fit, v);
+      out[i].cost = e - own[a] - own[b];
     });
-    const size_t best = static_cast<size_t>(std::min_element(cost.begin(), cost.end()) - cost.begin());
-    const auto [a, b] = pairs[best];
-    c->bones[a] = std::move(fits[best]);
-    c->bones.erase(c->bones.begin() + b);
-    for (int v = 0; v < ctx.num_vertices; ++v) {
-      if (c->label[v] == b) c->label[v] = a;
-      if (c->label[v] > b) --c->label[v];
+    for (size_t i = 0; i < pairs.size(); ++i) cache[pairs[i]] = std::move(out[i]);
+  };
+  std::vector<uint8_t> alive(nb, 1);
+  {
+    std::vector<std::pair<int, int>> pairs;
+    for (int a = 0; a < nb; ++a) {
+      for (int b : adjacent[a]) {
+        if (a < b) pairs.emplace_back(a, b);
+      }
     }
-    for (int v : m[a]) c->error[v] = TrajectoryError(ctx, c->bones[a], v);
-    for (int v : m[b]) c->error[v] = TrajectoryError(ctx, c->bones[a], v);
+    evaluate(pairs);
   }
+  for (int count = nb; count > target; --count) {
+    if (cache.empty()) {  // no alive pair touches another: every pair of the alive clusters
+      std::vector<std::pair<int, int>> pairs;
+      for (int a = 0; a < nb; ++a) {
+        for (int b = a + 1; b < nb && alive[a]; ++b) {
+          if (alive[b]) pairs.emplace_back(a, b);
+        }
+      }
+      evaluate(pairs);
+    }
+    auto best = cache.begin();
+    for (auto it = cache.begin(); it != cache.end(); ++it) {
+      if (it->second.cost < best->second.cost) best = it;
+    }
+    const auto [a, b] = best->first;
+    c->bones[a] = std::move(best->second.fit);
+    m[a].insert(m[a].end(), m[b].begin(), m[b].end());
+    m[b].clear();
+    alive[b] = 0;
+    own[a] = 0;
+    for (int v : m[a]) {
+      c->label[v] = a;
+      c->error[v] = TrajectoryError(ctx, c->bones[a], v);
+      own[a] += c->error[v];
+    }
+    for (int x : adjacent[b]) {
+      adjacent[x].erase(b);
+      if (x != a) adjacent[x].insert(a), adjacent[a].insert(x);
+    }
+    adjacent[a].erase(b);
+    adjacent[a].erase(a);
+    adjacent[b].clear();
+    for (auto it = cache.begin(); it != cache.end();) {
+      const auto [x, y] = it->first;
+      it = (x == a || y == a || x == b || y == b) ? cache.erase(it) : std::next(it);
+    }
+    std::vector<std::pair<int, int>> pairs;
+    for (int x : adjacent[a]) pairs.emplace_back(std::min(a, x), std::max(a, x));
+    evaluate(pairs);
+  }
+  // Compact: drop the merged-away bones, relabel.
+  std::vector<int> remap(nb, -1);
+  std::vector<std::vector<Affine3<double>>> bones;
+  for (int i = 0; i < nb; ++i) {
+    if (!alive[i]) continue;
+    remap[i] = static_cast<int>(bones.size());
+    bones.push_back(std::move(c->bones[i]));
+  }
+  c->bones = std::move(bones);
+  for (int& l : c->label) l = remap[l];
 }
 
 // The bone that another bone sharing its vertices replaces at the least cost
@@ -638,11 +686,18 @@ Status Decompose(const DecomposeProblem& problem, const DecomposeOptions& option
   // 1. Clustering into rigid parts.
   ctx.neighbours = Neighbourhoods(*problem.rest, problem.triangles, options.neighbours);
   ctx.nearest = NearestNeighbours(*problem.rest, std::min(nv - 1, 8));
+  // Rigidity residual of every vertex's neighbourhood: how much its distances to its neighbours change
+  // over the frames (0 for a rigidly moving neighbourhood; cheaper than a rigid fit per frame).
   std::vector<double> rigidity(nv);
   ctx.ParallelOverVertices([&](int v) {
-    const std::vector<Affine3<double>> t = decompose_internal::NeighbourhoodTransforms(ctx, v);
-    double e = TrajectoryError(ctx, t, v);
-    for (int u : ctx.neighbours[v]) e += TrajectoryError(ctx, t, u);
+    double e = 0;
+    for (int u : ctx.neighbours[v]) {
+      const double d0 = (problem.rest->row(v) - problem.rest->row(u)).norm();
+      for (int f = 0; f < nf; ++f) {
+        const double d = (problem.frames[f].row(v) - problem.frames[f].row(u)).norm() - d0;
+        e += d * d;
+      }
+    }
     rigidity[v] = e / (1.0 + ctx.neighbours[v].size());
   });
   const int min_size = options.min_cluster_size > 0 ? options.min_cluster_size : std::max(4, nv / (20 * nb_target));
@@ -751,16 +806,18 @@ Status Decompose(const DecomposeProblem& problem, const DecomposeOptions& option
     for (int attempt = 0;; ++attempt) {
       const bool local = attempt == 0 && it % 5 != 1 && !force_full;
       RIGSOLVE_RETURN_IF_ERROR(decompose_internal::FitWeightsFor(ctx, transforms, weights, next, wr, local));
-      std::vector<double> total(nb_target, 0.0);
+      std::vector<double> total(nb_target, 0.0), dominant(nb_target, 0.0);
       for (int v = 0; v < nv; ++v) {
         for (int i = 0; i < k; ++i) total[next->joint(v, i)] += next->weight(v, i);
+        if (next->weight(v, 0) > 0) dominant[next->joint(v, 0)] += 1;  // slot 0 holds the largest weight
       }
-      // Lost: less than 5 % of an even share of the vertices (and under half a vertex's weight for tiny
-      // meshes): a bone that explains next to nothing is worth more re-seeded where the error is.
+      // Lost: less than 5 % of an even share of the vertices in weight or as the largest weight (and
+      // under half a vertex's weight for tiny meshes): a bone that explains next to nothing, or only
+      // as a minor blend, is worth more re-seeded where the error is.
       std::vector<int> lost;
       const double floor = std::max(0.5, 0.05 * nv / nb_target);
       for (int b = 0; b < nb_target; ++b) {
-        if (total[b] < floor) lost.push_back(b);
+        if (total[b] < floor || (dominant[b] < floor && nv >= 20 * nb_target)) lost.push_back(b);
       }
       if (lost.empty() || reseeds_left <= 0 || attempt >= 2) return Status::Ok();
       std::vector<int> order(nv);

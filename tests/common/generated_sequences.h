@@ -81,6 +81,15 @@ struct SequenceParams {
   bool root_motion = true;
 };
 
+// Sanitizer builds (ASan, TSan) run these sequences 10-30x slower: the accuracy suites run their full
+// size in the release build and only a small part (or nothing) under sanitizers, whose job is memory
+// and thread errors, which the small fixtures of the other fitting tests already exercise.
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+inline constexpr bool kSanitizedBuild = true;
+#else
+inline constexpr bool kSanitizedBuild = false;
+#endif
+
 // The parameters of a sequence in one call (the other fields at their defaults).
 inline SequenceParams Params(SequenceShape shape, int bones, int vertices, int frames, unsigned seed,
                              SkinningMethod method = SkinningMethod::kLbs) {

@@ -50,6 +50,7 @@ double MaxAttachmentGap(const DecomposeResult& r) {
 }
 
 TEST(DecomposeGenerated, LbsFramesWithTheTrueBoneCount) {
+  if (testing::kSanitizedBuild) GTEST_SKIP() << "minutes under a sanitizer; the release build runs it";
   const std::vector<SequenceParams> cases = {
       Params(SequenceShape::kTube, 8, 3000, 50, 1),
       Params(SequenceShape::kCreature, 12, 4000, 50, 2),
@@ -72,6 +73,7 @@ TEST(DecomposeGenerated, LbsFramesWithTheTrueBoneCount) {
 }
 
 TEST(DecomposeGenerated, HierarchyKeepsChildrenAttached) {
+  if (testing::kSanitizedBuild) GTEST_SKIP() << "minutes under a sanitizer; the release build runs it";
   const SequenceParams p = Params(SequenceShape::kCreature, 8, 4000, 60, 1);
   const GeneratedSequence g = MakeSequence(p);
   const DecomposeResult r = DecomposeSequence(g, true);

@@ -206,7 +206,9 @@ TEST(GeneratedSequenceValidity, DeterministicAndMethodIndependent) {
 
 // Weights from the true transforms: the thresholds, LBS frames with LBS and DQS with DQS.
 TEST(GeneratedSequenceResult, WeightFitFromTrueTransformsRecoversTheWeights) {
-  for (const SequenceParams& p : Cases()) {
+  std::vector<SequenceParams> cases = Cases();
+  if (testing::kSanitizedBuild) cases.resize(1);  // the smallest; the release build runs them all
+  for (const SequenceParams& p : cases) {
     for (SkinningMethod method : {SkinningMethod::kLbs, SkinningMethod::kDqs}) {
       if (method == SkinningMethod::kDqs && p.vertices > 10000) continue;
       SCOPED_TRACE(Name(p) + " " + SkinningMethodName(method));

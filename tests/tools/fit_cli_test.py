@@ -150,10 +150,10 @@ def main():
     check("fit-weights --method dqs runs", rc == 0 and os.path.exists(fwd), err)
     if rc == 0:
         c = json.load(open(rep_d))["compare_file_weights"]
-        # The file's weights give ~1e-9 of the diagonal; the DQS fit, started from the LBS answer, ends in a
-        # worse local minimum at a few dozen vertices (61 frames: 1.4e-4 of the diagonal, see docs/fitting.md).
+        # The file's weights give ~1e-9 of the diagonal; the DQS fit, also started from them, recovers them
+        # (61 frames: 1.1e-8 of the diagonal, see docs/fitting.md).
         check("fit-weights --method dqs against the file's weights",
-              c["rmse_file_weights_relative"] < 1e-6 and c["rmse_fitted_relative"] < 1e-3 and
+              c["rmse_file_weights_relative"] < 1e-6 and c["rmse_fitted_relative"] < 1e-6 and
               c["same_dominant_joint_fraction"] > 0.99 and 0 <= c["mean_abs_difference"] <= c["max_abs_difference"] <= 1,
               json.dumps(c))
     # decompose, free bones and with a hierarchy.
