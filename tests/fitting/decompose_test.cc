@@ -214,6 +214,17 @@ TEST(DecomposeValidity, RejectsBadInput) {
   DecomposeOptions bad_method = o;
   bad_method.method = SkinningMethod::kCor;
   fails(p, bad_method, "method");
+  DecomposeOptions bad = o;
+  bad.acceleration_depth = 21;
+  fails(p, bad, "acceleration_depth must be in [0, 20]");
+  bad = o;
+  bad.init_oversegment = 0.5;
+  fails(p, bad, "init_oversegment must be in [1, 8]");
+  bad.init_oversegment = std::numeric_limits<double>::quiet_NaN();
+  fails(p, bad, "init_oversegment must be in [1, 8]");
+  bad = o;
+  bad.max_bone_swaps = -1;
+  fails(p, bad, "max_bone_swaps is negative");
 }
 
 TEST(DecomposeResult, JointPointOfARevoluteJoint) {

@@ -38,13 +38,13 @@
 //    - Anderson acceleration (acceleration_depth iterations of history) extrapolates the transforms
 //      from the last iterations, which the alternation alone approaches only linearly; an
 //      extrapolation whose weight fit ends above the last plain iterate's error is dropped;
-//    - a bone explaining less than 5 % of an even share of the vertices is re-seeded at the worst
-//      vertex's neighbourhood; and when progress is slow (under 5 % over 3 iterations) while the error
-//      concentrates in one bone's region (its RMS above twice the overall), the bone another bone
-//      replaces most cheaply (Σ_v w² Σ_f |(T_b − T_c) p_v|²) hands its weight over and is re-seeded at
-//      the worst vertex: a trial of 5 iterations, kept when the RMSE falls by 2 %, else undone (at
-//      most max_bone_swaps trials). This undoes the typical SSDR local minimum, one rigid part covered
-//      by two bones while two parts share one.
+//    - a bone explaining less than 5 % of an even share of the vertices (in summed weight, or as the
+//      largest weight) is re-seeded at the worst vertex's neighbourhood; and when progress is slow
+//      (under 5 % over 3 iterations) while the error concentrates in one bone's region (its RMS above
+//      twice the overall), the bone another bone replaces most cheaply (Σ_v w² Σ_f |(T_b − T_c) p_v|²)
+//      hands its weight over and is re-seeded at the worst vertex: a trial of 5 iterations, kept when
+//      the RMSE falls by 2 %, else undone (at most max_bone_swaps trials). This undoes the typical SSDR
+//      local minimum, one rigid part covered by two bones while two parts share one.
 // 3. Hierarchy (option): for every pair of bones (a, b) that share vertices, the joint point c minimising
 //    the drift Σ_f |T_a^f c − T_b^f c|² (linear least squares, 3 unknowns, with a small pull towards the
 //    shared vertices' centroid for the directions the motion leaves free, e.g. a hinge's axis); the tree
@@ -165,7 +165,8 @@ struct DecomposeResult {
 // long or holds an index >= V; num_bones < 1 or > V or > 65535; method is not kLbs or kDqs;
 // max_influences not in [1, 8]; smoothness negative or not finite; max_iterations, patience,
 // init_iterations, neighbours or num_threads < 1; min_cluster_size < 0; tolerance negative or not
-// finite; root_bone < -1 or >= num_bones; hierarchy_iterations < 0; pose_max_iterations < 1.
+// finite; root_bone < -1 or >= num_bones; hierarchy_iterations < 0; pose_max_iterations < 1;
+// acceleration_depth not in [0, 20]; init_oversegment not in [1, 8] (or NaN); max_bone_swaps < 0.
 Status ValidateDecompose(const DecomposeProblem& problem, const DecomposeOptions& options);
 
 // Validates, then decomposes into *result. A stop from the progress callback ends early with Ok and
