@@ -19,14 +19,15 @@
 //    (RMSE over its vertices), or its RMSE over every frame differs from the decomposition's by more
 //    than 10 % (+ 1e-6 of the diagonal: float rounding in the file).
 // kMaxRelativeRmse = 1e-4, the target (0.01 % of the diagonal, 0.3 mm on the 3 m character).
-// Measured on the demo (Release, 2026-12-13, two builds of the decomposition): RMSE 2.8e-6 to 3.1e-6 of
-// the diagonal after the skeleton (2.1e-6 to 2.2e-6 with free bones, joint drift before it up to
-// 2.7e-5), the worst played-back frame 4.0e-6 to 4.4e-6, in 0.1 to 0.3 s;
+// Measured on the demo (Release, 2026-12-13 02:31 UTC): RMSE 4.8e-7 of the diagonal after the skeleton
+// (3.5e-7 with free bones, joint drift before it up to 2.8e-6), the worst played-back frame 7.2e-7, in
+// 0.11 s;
 // the demo frames are exactly LBS with 4 bones, so what is left is the alternation's convergence. The
-// bound keeps a margin of 20 on the demo and still fails on a wrong skeleton, weight or key, whose
+// bound keeps a margin of 100 on the demo and still fails on a wrong skeleton, weight or key, whose
 // errors on this character are 1e-2 of the diagonal or more. Real sequences need a looser bound:
-// CesiumMan's walk (61 frames at 30 fps from `rigsolve pose`) into 19 bones gives 1.0e-3 with the
-// skeleton (5.7e-4 free), the worst played-back frame 1.4e-3, in 43 s (`--max-rmse 2e-3`).
+// CesiumMan's walk (61 frames at 30 fps from `rigsolve pose`, the first frame as rest) into 19 bones
+// gives 7.1e-4 with the skeleton (3.7e-4 free), the worst played-back frame 1.1e-3, in 7.9 s
+// (`--max-rmse 2e-3`; 2026-12-13 02:30 UTC).
 #include <algorithm>
 #include <chrono>
 #include <cmath>
