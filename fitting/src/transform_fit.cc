@@ -172,13 +172,12 @@ std::vector<int> FreeBlocks(const Shared& s, int* count) {
 // Levenberg–Marquardt on the DQS error over the free bones' 6-vectors (rotation increment, translation
 // increment), central-difference Jacobian (LBS refines in Gram form: GramRefine).
 int RefineDqs(const Shared& s, const Points3d& obs, double scale, std::vector<Bone>* bones) {
-  constexpr bool dqs = true;
   int nfree = 0;
   const std::vector<int> block = FreeBlocks(s, &nfree);
   if (nfree == 0) return 0;
   const int np = 6 * nfree;
   const SkinWeights& w = *s.p->weights;
-  double cost = FrameError(s, obs, *bones, dqs, nullptr, true);
+  double cost = FrameError(s, obs, *bones, true, nullptr, true);
   double mu = -1;
   int iterations = 0;
   std::vector<JointRigidStretch<double>> splits(s.nj), local(s.k);
@@ -187,22 +186,18 @@ int RefineDqs(const Shared& s, const Points3d& obs, double scale, std::vector<Bo
     ++iterations;
     MatrixXd h = MatrixXd::Zero(np, np);
     VectorXd g = VectorXd::Zero(np);
-    if (dqs) {
-      for (int j = 0; j < s.nj; ++j) splits[j] = Split((*bones)[j]);
-    }
+    for (int j = 0; j < s.nj; ++j) splits[j] = Split((*bones)[j]);
     Eigen::Matrix<double, 3, Eigen::Dynamic> jv(3, 6 * s.k);
     for (int v = 0; v < s.nv; ++v) {
       const double c = s.Confidence(v);
       if (c == 0) continue;
       const size_t base = static_cast<size_t>(v) * s.k;
       const Vector3d p = Rest(s, v);
-      const Vector3d r = Skin(s, v, *bones, splits, dqs) - obs.row(v).transpose();
+      const Vector3d r = Skin(s, v, *bones, splits, true) - obs.row(v).transpose();
       jv.setZero();
-      if (dqs) {
-        for (int i = 0; i < s.k; ++i) {
-          local[i] = splits[std::min<int>(w.joints[base + i], s.nj - 1)];
-          local_joints[i] = static_cast<uint16_t>(i);
-        }
+      for (int i = 0; i < s.k; ++i) {
+        local[i] = splits[std::min<int>(w.joints[base + i], s.nj - 1)];
+        local_joints[i] = static_cast<uint16_t>(i);
       }
       for (int i = 0; i < s.k; ++i) {
         const int j = w.joints[base + i];
@@ -245,7 +240,7 @@ int RefineDqs(const Shared& s, const Points3d& obs, double scale, std::vector<Bo
       for (int j = 0; j < s.nj; ++j) {
         if (block[j] >= 0) trial[j] = Perturbed((*bones)[j], delta.segment<6>(6 * block[j]));
       }
-      const double trial_cost = FrameError(s, obs, trial, dqs, nullptr, true);
+      const double trial_cost = FrameError(s, obs, trial, true, nullptr, true);
       if (delta.allFinite() && trial_cost < cost) {
         const double decrease = cost - trial_cost;
         *bones = trial;
