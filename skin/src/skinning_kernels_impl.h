@@ -88,7 +88,7 @@ struct alignas(64) Block {
   T lin[kB][kL];   // blended linear entries (LBS, CoR, blend)
   T str[kB][8];    // blended stretch s00 .. s21 (DQS, CoR, blend; unused with an identity-stretch palette)
   T s22[kB];       // and its last value (identity-stretch palette: Σ w_i, the blend being (Σ w_i) I)
-  T qs[K][kB][8];  // each influence's real and dual parts times its weight, before sign alignment
+  T qs[K][kB][8];  // each influence's real and dual parts (unweighted), before sign alignment
   T wv[K][kB];     // each influence's weight, −1 for an index past the palette
   T px[kB], py[kB], pz[kB];
   T nx[kB], ny[kB], nz[kB];
@@ -247,7 +247,10 @@ RIGSOLVE_KERNEL_INLINE void SetIdentityRigid(Block<T, K>* blk, int v) {
 }
 
 // Rigid blend as dqs.h / cor.h do it, in two steps. Here, per vertex: each influence's real and dual
-// parts times its weight (qs, not yet sign-aligned), its weight (wv), and the stretch blend Σ w_i S_i.
+// parts (qs: unweighted, not yet sign-aligned), its weight (wv), and the stretch blend Σ w_i S_i.
+// The parts are copied, not weighted, here: weighting them per vertex cost a broadcast and a multiply
+// per influence; AlignRigid folds the weight into the signed weight ± w_i it needs anyway (one multiply
+// per influence and 16 lanes): 7–21 % faster DQS in paired runs (docs/benchmarks.md).
 // AlignRigid() then, vectorised across the block, finds the pivot, aligns signs and sums. Rare branches:
 // with all weights zero, the first valid influence's unweighted parts stand in as the pivot (so that
 // the result is its rigid motion times the zero stretch, as dqs.h gives), and with no valid influence
@@ -275,7 +278,7 @@ RIGSOLVE_KERNEL_INLINE void BlendRigid(const T* __restrict pal, uint32_t nj, con
     } else {
       acc_s.AddScaled(w, Row<T, 16>::Load(p));
     }
-    Row<T, 8>::Load(p + kQ).Scaled(w).Store(blk->qs[i][v]);
+    Row<T, 8>::Load(p + kQ).Store(blk->qs[i][v]);
   }
   if constexpr (kIdentityS) {
     blk->s22[v] = acc_w;
@@ -308,7 +311,7 @@ struct Qd {
 };
 
 // Lane v's pivot (first influence of largest weight: strict > keeps the first), then Σ ± w_i q_i with −
-// where q_i · q_pivot < 0 (the weighted parts have the same signs), and, where the blend's real part is
+// where q_i · q_pivot < 0 (unweighted real parts, as dqs.h), and, where the blend's real part is
 // (near) zero, the pivot's own parts, as dqs.h and cor.h do.
 template <typename T, int K>
 RIGSOLVE_KERNEL_INLINE Qd<T> AlignRigid(const Block<T, K>* __restrict blk, int v) {
@@ -336,15 +339,14 @@ RIGSOLVE_KERNEL_INLINE Qd<T> AlignRigid(const Block<T, K>* __restrict blk, int v
 #pragma GCC unroll 8
   for (int i = 0; i < K; ++i) {
     const T d = p[0] * q[i][0] + p[1] * q[i][1] + p[2] * q[i][2] + p[3] * q[i][3];
-    const T sign = d < T(0) ? T(-1) : T(1);  // a vector blend here: this loop runs across lanes
+    const T sw = d < T(0) ? -w[i] : w[i];  // a vector blend here: this loop runs across lanes
 #pragma GCC unroll 8
-    for (int c = 0; c < 8; ++c) a[c] += sign * q[i][c];
+    for (int c = 0; c < 8; ++c) a[c] += sw * q[i][c];
   }
   const T n2 = a[0] * a[0] + a[1] * a[1] + a[2] * a[2] + a[3] * a[3];
   const bool ok = n2 > T(1e-16);
-  const T u = T(1) / wb;  // wb > 0: the pivot's weight (see BlendRigid's rare branches)
-  return {ok ? a[0] : p[0] * u, ok ? a[1] : p[1] * u, ok ? a[2] : p[2] * u, ok ? a[3] : p[3] * u,
-          ok ? a[4] : p[4] * u, ok ? a[5] : p[5] * u, ok ? a[6] : p[6] * u, ok ? a[7] : p[7] * u};
+  return {ok ? a[0] : p[0], ok ? a[1] : p[1], ok ? a[2] : p[2], ok ? a[3] : p[3],
+          ok ? a[4] : p[4], ok ? a[5] : p[5], ok ? a[6] : p[6], ok ? a[7] : p[7]};
 }
 
 // An affine map per lane: A row-major, b.
