@@ -14,11 +14,11 @@
 #include <vector>
 
 #include <Eigen/Eigenvalues>
-#include <Eigen/SVD>
 #include <nanoflann.hpp>
 
 #include "anderson.h"
 #include "decompose_internal.h"
+#include "weight_fit_common.h"
 #include "rigsolve/fitting/transform_fit.h"
 #include "rigsolve/fitting/weight_fit.h"
 #include "rigsolve/rig/fk.h"
@@ -109,9 +109,7 @@ struct KabschSums {
     if (!(w > 0)) return m;
     const Vector3d pc = p / w, qc = q / w;
     const Matrix3d cov = qp - w * qc * pc.transpose();
-    Eigen::JacobiSVD<Matrix3d> svd(cov, Eigen::ComputeFullU | Eigen::ComputeFullV);
-    const Vector3d d(1, 1, (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1 : 1);
-    m.linear() = svd.matrixU() * d.asDiagonal() * svd.matrixV().transpose();
+    m.linear() = internal::NearestRotation(cov);
     m.translation() = qc - m.linear() * pc;
     return m;
   }
@@ -978,12 +976,13 @@ Status Decompose(const DecomposeProblem& problem, const DecomposeOptions& option
   const auto t_h = std::chrono::steady_clock::now();
   if (options.hierarchy && !report.stopped) {
     RIGSOLVE_RETURN_IF_ERROR(decompose_internal::FitHierarchy(ctx, result));
-    report.rmse = report.rmse_hierarchy;
+    // The constrained fit changed the transforms and weights: the final errors are theirs.
+    report.rmse = decompose_internal::SkinnedErrors(ctx, result->transforms, result->weights, &vertex_sq, &report.max_error);
   } else {
+    // The free bones' skeleton keeps the transforms and weights: rmse_free's errors are final.
     RIGSOLVE_RETURN_IF_ERROR(decompose_internal::FreeSkeleton(ctx, result));
   }
   report.time_hierarchy = Seconds(t_h);
-  report.rmse = decompose_internal::SkinnedErrors(ctx, result->transforms, result->weights, &vertex_sq, &report.max_error);
   report.vertex_rmse.resize(nv);
   for (int v = 0; v < nv; ++v) report.vertex_rmse[v] = std::sqrt(vertex_sq[v] / nf);
   {

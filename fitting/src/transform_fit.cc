@@ -9,7 +9,6 @@
 #include <vector>
 
 #include <Eigen/Cholesky>
-#include <Eigen/SVD>
 
 #include "rigsolve/skin/dqs.h"
 #include "rigsolve/skin/rigid_stretch.h"
@@ -37,9 +36,7 @@ bool WeightedKabsch(std::span<const Eigen::Vector3d> p, std::span<const Eigen::V
   qc /= sum;
   Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
   for (size_t i = 0; i < p.size(); ++i) cov += c[i] * (q[i] - qc) * (p[i] - pc).transpose();
-  Eigen::JacobiSVD<Eigen::Matrix3d> svd(cov, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  Eigen::Vector3d d(1, 1, (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1 : 1);
-  *r = svd.matrixU() * d.asDiagonal() * svd.matrixV().transpose();
+  *r = NearestRotation(cov);
   *t = qc - *r * pc;
   return true;
 }
@@ -342,9 +339,7 @@ void GramSweep(const Shared& s, const FrameGram& fg, GramA* a) {
     const Eigen::Matrix<double, 3, 4> z = fg.c.middleCols<4>(4 * j) - AG(s, *a, j) + a->middleCols<4>(4 * j) * gjj;
     const Vector3d sv = gjj.block<3, 1>(0, 3);
     const Matrix3d m = z.leftCols<3>() - z.col(3) * sv.transpose() / sigma;
-    Eigen::JacobiSVD<Matrix3d> svd(m, Eigen::ComputeFullU | Eigen::ComputeFullV);
-    const Vector3d d(1, 1, (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1 : 1);
-    const Matrix3d r = svd.matrixU() * d.asDiagonal() * svd.matrixV().transpose();
+    const Matrix3d r = internal::NearestRotation(m);
     a->block<3, 3>(0, 4 * j) = r;
     a->col(4 * j + 3) = (z.col(3) - r * sv) / sigma;
   }

@@ -10,11 +10,22 @@
 #include <string>
 #include <vector>
 
+#include <Eigen/SVD>
+
 #include "rigsolve/rig/status.h"
 #include "rigsolve/rig/types.h"
 #include "rigsolve/skin/skinning_job.h"
 
 namespace rigsolve::internal {
+
+// The rotation R (det +1) maximising tr(Rᵀ m), for m a cross-covariance Σ c_i q_i p_iᵀ (Kabsch): the
+// polar factor U Vᵀ of m's SVD, with the reflection guard U diag(1, 1, det(U Vᵀ)) Vᵀ, so that mirrored
+// data give the best rotation, never a reflection.
+inline Eigen::Matrix3d NearestRotation(const Eigen::Matrix3d& m) {
+  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(m, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  const Eigen::Vector3d d(1, 1, (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1 : 1);
+  return svd.matrixU() * d.asDiagonal() * svd.matrixV().transpose();
+}
 
 inline bool AllFinite(const Points3d& p) { return p.allFinite(); }
 inline bool AllFinite(std::span<const Affine3<double>> m) {
