@@ -534,8 +534,9 @@ double DqsEvaluate(const Fit& fit, int v, const std::vector<int>& set, const Vec
 }
 
 // Levenberg–Marquardt over the simplex on `set` from w (feasible); returns false on a degenerate blend.
+// *cost (optional) gets E at the final w.
 bool DqsLm(const Fit& fit, int v, const std::vector<int>& set, double alpha, double rho, Workspace& ws, VectorXd* w,
-           int* iterations, bool* capped) {
+           int* iterations, bool* capped, double* cost = nullptr) {
   VectorXd r, r_new;
   MatrixXd jac, jac_new;
   bool ok = true, ok_new = true;
@@ -582,6 +583,7 @@ bool DqsLm(const Fit& fit, int v, const std::vector<int>& set, double alpha, dou
       }
     }
   }
+  if (cost != nullptr) *cost = e;
   return ok;
 }
 
@@ -597,7 +599,8 @@ void SolveDqsVertex(Fit& fit, int v, bool smooth) {
   if (w.size() == 0) return;
   int iterations = 0;
   bool capped = false;
-  bool ok = DqsLm(fit, v, set, alpha, rho, ws, &w, &iterations, &capped);
+  double cost = 0;
+  bool ok = DqsLm(fit, v, set, alpha, rho, ws, &w, &iterations, &capped, &cost);
   // The DQS error is not convex in the weights: LM from the LBS answer can settle above the given
   // weights' error. A second start from `initial` (its joints added to the set); the lower end wins.
   if (fit.p->initial != nullptr) {
@@ -623,14 +626,10 @@ void SolveDqsVertex(Fit& fit, int v, bool smooth) {
       w2 /= total;
       int its2 = 0;
       bool capped2 = false;
-      const bool ok2 = DqsLm(fit, v, set2, alpha, rho, ws, &w2, &its2, &capped2);
+      double cost2 = 0;
+      const bool ok2 = DqsLm(fit, v, set2, alpha, rho, ws, &w2, &its2, &capped2, &cost2);
       iterations += its2;
-      VectorXd r;
-      MatrixXd jac;
-      bool ok_e = true;
-      const double e1 = DqsEvaluate(fit, v, set, w, alpha, rho, ws, &r, &jac, &ok_e);
-      const double e2 = DqsEvaluate(fit, v, set2, w2, alpha, rho, ws, &r, &jac, &ok_e);
-      if (e2 < e1) {
+      if (cost2 < cost) {
         set = std::move(set2);
         w = std::move(w2);
         ok = ok2;
