@@ -3,11 +3,13 @@
 // RIGSOLVE_KERNEL_VECTOR_BYTES (its native vector width: 16, 32 or 64) first.
 //
 // Shape of every kernel: the range is cut into blocks of kSkinningBlock vertices. Per block,
+//   0. prefetch: the streams of the block 4 blocks ahead (inputs, and the outputs for writing);
 //   1. load: the block's positions (normals, centres, blend factors) from their strided streams into
-//      structure-of-arrays buffers;
+//      structure-of-arrays buffers, and its joint indices (clamped, as palette offsets) and weights
+//      (Influences);
 //   2. blend: per vertex, the k palette entries (16 values each) weighted and summed into one entry;
 //      the loop over the 16 values is one 512-bit FMA per influence (AVX-512), two 256-bit (AVX2) or
-//      four 128-bit (baseline);
+//      four 128-bit (baseline); DQS / CoR / blend stage each influence's dual quaternion instead;
 //   3. transform: over the block's vertices in SoA form, entry -> affine map A|b -> position and normal;
 //      the compiler vectorises this loop across vertices (reading the blended entries transposes them
 //      with permutes);
@@ -89,7 +91,7 @@ struct alignas(64) Block {
   T str[kB][8];    // blended stretch s00 .. s21 (DQS, CoR, blend; unused with an identity-stretch palette)
   T s22[kB];       // and its last value (identity-stretch palette: Σ w_i, the blend being (Σ w_i) I)
   T qs[K][kB][8];  // each influence's real and dual parts (unweighted), before sign alignment
-  T wv[K][kB];     // each influence's weight, −1 for an index past the palette
+  T wv[K][kB];     // each influence's weight (1 on a stand-in pivot where all weights are zero)
   T px[kB], py[kB], pz[kB];
   T nx[kB], ny[kB], nz[kB];
   T cx[kB], cy[kB], cz[kB];
@@ -222,14 +224,53 @@ struct Row {
   }
 };
 
-// Linear blend: out = Σ w_i lin[j_i] (16 values).
+// A block's influences, vertex-major (slot v * K + i): each index clamped to the palette's zero entry
+// J and scaled to its linear entry's offset (j · kL; a rigid entry is at 2 j · kL), and each weight.
+// Filled once per block in flat loops (vectorised for packed streams), so that the per-vertex loops
+// below do one load per offset instead of a load, a compare, a conditional move and a shift per
+// influence. Lanes past the range's end get the zero entry and weight 0.
+template <int K>
+struct alignas(64) Influences {
+  uint32_t off[kB * K];
+  float w[kB * K];
+};
+
 template <typename T, int K>
-RIGSOLVE_KERNEL_INLINE void BlendLinear(const T* __restrict pal, uint32_t nj, const uint16_t* ji, const float* wi,
-                                        T* __restrict out) {
-  Row<T, kL> acc = Row<T, kL>::Load(pal + static_cast<size_t>(Clamp(ji[0], nj)) * kL).Scaled(T(wi[0]));
-  for (int i = 1; i < K; ++i) {
-    acc.AddScaled(T(wi[i]), Row<T, kL>::Load(pal + static_cast<size_t>(Clamp(ji[i], nj)) * kL));
+RIGSOLVE_KERNEL_INLINE void LoadInfluences(const KernelArgs<T>& args, size_t first, int n,
+                                           Influences<K>* __restrict inf) {
+  const uint32_t nj = args.num_joints;
+  if (n == kB && args.idx_s == K * sizeof(uint16_t)) {  // packed V x k indices
+    const uint16_t* __restrict src = At<uint16_t>(args.idx, first, args.idx_s);
+    for (int t = 0; t < kB * K; ++t) {
+      const uint32_t j = src[t];
+      inf->off[t] = (j < nj ? j : nj) * kL;
+    }
+  } else {
+    for (int v = 0; v < n; ++v) {
+      const uint16_t* ji = At<uint16_t>(args.idx, first + v, args.idx_s);
+      for (int i = 0; i < K; ++i) inf->off[v * K + i] = Clamp(ji[i], nj) * kL;
+    }
+    for (int t = n * K; t < kB * K; ++t) inf->off[t] = nj * kL;
   }
+  if (n == kB && args.wgt_s == K * sizeof(float)) {  // packed V x k weights
+    std::memcpy(inf->w, At<float>(args.wgt, first, args.wgt_s), sizeof(inf->w));
+  } else {
+    for (int v = 0; v < n; ++v) {
+      const float* wi = At<float>(args.wgt, first + v, args.wgt_s);
+      for (int i = 0; i < K; ++i) inf->w[v * K + i] = wi[i];
+    }
+    for (int t = n * K; t < kB * K; ++t) inf->w[t] = 0.0f;
+  }
+}
+
+// Linear blend of lane v: out = Σ w_i lin[j_i] (16 values).
+template <typename T, int K>
+RIGSOLVE_KERNEL_INLINE void BlendLinear(const T* __restrict pal, const Influences<K>* __restrict inf, int v,
+                                        T* __restrict out) {
+  const uint32_t* off = inf->off + v * K;
+  const float* w = inf->w + v * K;
+  Row<T, kL> acc = Row<T, kL>::Load(pal + off[0]).Scaled(T(w[0]));
+  for (int i = 1; i < K; ++i) acc.AddScaled(T(w[i]), Row<T, kL>::Load(pal + off[i]));
   acc.Store(out);
 }
 
@@ -246,64 +287,72 @@ RIGSOLVE_KERNEL_INLINE void SetIdentityRigid(Block<T, K>* blk, int v) {
   blk->wv[0][v] = T(1);
 }
 
-// Rigid blend as dqs.h / cor.h do it, in two steps. Here, per vertex: each influence's real and dual
-// parts (qs: unweighted, not yet sign-aligned), its weight (wv), and the stretch blend Σ w_i S_i.
-// The parts are copied, not weighted, here: weighting them per vertex cost a broadcast and a multiply
-// per influence; AlignRigid folds the weight into the signed weight ± w_i it needs anyway (one multiply
-// per influence and 16 lanes): 7–21 % faster DQS in paired runs (docs/benchmarks.md).
-// AlignRigid() then, vectorised across the block, finds the pivot, aligns signs and sums. Rare branches:
+// Rigid blend as dqs.h / cor.h do it, in two steps. Here, per vertex (StageRigid): each influence's
+// real and dual parts (qs: unweighted, not yet sign-aligned) and, unless the palette's stretches are
+// all I, the stretch blend Σ w_i S_i; then across the block (StageRigidWeights) each influence's weight
+// (wv) and, for an identity-stretch palette, the stretch's scale Σ w_i (in s22, summed in the same
+// order as the full blend's diagonal, 0 + w_0 + w_1 ...: the same value). The parts are copied, not
+// weighted: AlignRigid folds the weight into the signed weight ± w_i it needs anyway (one multiply per
+// influence and 16 lanes, against a broadcast and a multiply per influence and vertex here).
+// AlignRigid() then, vectorised across the block, finds the pivot, aligns signs and sums. Rare lanes:
 // with all weights zero, the first valid influence's unweighted parts stand in as the pivot (so that
 // the result is its rigid motion times the zero stretch, as dqs.h gives), and with no valid influence
-// at all the result is the identity (for CoR the linear entry too). An index past the palette reads the
-// palette's zero entry; with a non-zero weight on it (a caller's error: the templates assert) it may be
-// chosen as pivot, which changes only sign choices, or degenerate the blend (unspecified values).
-// kIdentityS (every palette stretch exactly I, KernelArgs::identity_stretch): the stretch blend is
-// (Σ w_i) I, so only its scale Σ w_i is staged (in s22), summed in the same order as the full blend's
-// diagonal (0 + w_0 + w_1 ...: the same value).
-template <typename T, int kMethod, int K, bool kIdentityS>
-RIGSOLVE_KERNEL_INLINE void BlendRigid(const T* __restrict pal, uint32_t nj, const uint16_t* ji, const float* wi,
+// at all (padding lanes too) the result is the identity (for CoR the linear entry too). An index past
+// the palette reads the palette's zero entry; with a non-zero weight on it (a caller's error: the
+// templates assert) it may be chosen as pivot, which changes only sign choices, or degenerate the blend
+// (unspecified values).
+template <typename T, int K, bool kIdentityS>
+RIGSOLVE_KERNEL_INLINE void StageRigid(const T* __restrict pal, const Influences<K>* __restrict inf,
                                        Block<T, K>* __restrict blk, int v) {
-  Row<T, 16> acc_s = Row<T, 16>::Zero();
-  T acc_w = T(0);
-  uint32_t any_weight = 0;
-  for (int i = 0; i < K; ++i) {
-    const T* p = pal + static_cast<size_t>(Clamp(ji[i], nj)) * kR;
-    uint32_t bits;
-    std::memcpy(&bits, &wi[i], sizeof(bits));
-    any_weight |= bits & 0x7fffffffu;
-    const T w = T(wi[i]);
-    blk->wv[i][v] = w;
-    if constexpr (kIdentityS) {
-      acc_w += w;
-    } else {
-      acc_s.AddScaled(w, Row<T, 16>::Load(p));
-    }
-    Row<T, 8>::Load(p + kQ).Store(blk->qs[i][v]);
-  }
-  if constexpr (kIdentityS) {
-    blk->s22[v] = acc_w;
-  } else {
+  const uint32_t* off = inf->off + v * K;
+  if constexpr (!kIdentityS) {
+    const float* w = inf->w + v * K;
+    Row<T, 16> acc_s = Row<T, 16>::Zero();
+    for (int i = 0; i < K; ++i) acc_s.AddScaled(T(w[i]), Row<T, 16>::Load(pal + 2 * size_t(off[i])));
     T s[16];
     acc_s.Store(s);
     Row<T, 8>::Load(s).Store(blk->str[v]);
     blk->s22[v] = s[8];
   }
-  if (any_weight == 0) {
+  for (int i = 0; i < K; ++i) Row<T, 8>::Load(pal + 2 * size_t(off[i]) + kQ).Store(blk->qs[i][v]);
+}
+
+template <typename T, int kMethod, int K, bool kIdentityS>
+RIGSOLVE_KERNEL_INLINE void StageRigidWeights(uint32_t nj, const Influences<K>* __restrict inf,
+                                              Block<T, K>* __restrict blk) {
+  int zero_lanes = 0;
+  for (int v = 0; v < kB; ++v) {
+    T sum = T(0);
+    uint32_t any = 0;
+    for (int i = 0; i < K; ++i) {
+      const float wf = inf->w[v * K + i];
+      uint32_t bits;
+      std::memcpy(&bits, &wf, sizeof(bits));
+      any |= bits & 0x7fffffffu;
+      blk->wv[i][v] = T(wf);
+      sum += T(wf);
+    }
+    if constexpr (kIdentityS) blk->s22[v] = sum;
+    zero_lanes += any == 0;
+  }
+  if (zero_lanes == 0) return;
+  for (int v = 0; v < kB; ++v) {
+    bool all_zero = true;
+    for (int i = 0; i < K; ++i) all_zero = all_zero && blk->wv[i][v] == T(0);
+    if (!all_zero) continue;
     int first = 0;
-    while (first < K && !(ji[first] < nj)) ++first;
+    while (first < K && !(inf->off[v * K + first] < nj * kL)) ++first;
     if (first == K) {
       SetIdentityRigid(blk, v);
       if constexpr (kMethod == kCor) {
         for (int c = 0; c < kL; ++c) blk->lin[v][c] = T(0);
         blk->lin[v][0] = blk->lin[v][5] = blk->lin[v][10] = T(1);
       }
-      return;
+    } else {
+      blk->wv[first][v] = T(1);
     }
-    Row<T, 8>::Load(pal + static_cast<size_t>(ji[first]) * kR + kQ).Store(blk->qs[first][v]);
-    blk->wv[first][v] = T(1);
   }
 }
-
 // A lane's blended real (x y z w) and dual (dx dy dz dw) parts.
 template <typename T>
 struct Qd {
@@ -371,14 +420,24 @@ RIGSOLVE_KERNEL_INLINE Affine<T> FromLinearEntry(const T* m) {
   return {m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10], m[3] + ZeroPadding(m, 12), m[7], m[11]};
 }
 
+// The nine products 2 q_a q_b / |q|² that R(q) is made of, as 12 multiplies (x, y, z scaled first)
+// rather than 18; shared by both R S forms below, so that they keep giving the same values.
+template <typename T>
+RIGSOLVE_KERNEL_INLINE void QuaternionProducts(T x, T y, T z, T w, T inv, T* xx, T* yy, T* zz, T* xy, T* xz, T* yz,
+                                               T* wx, T* wy, T* wz) {
+  const T t2 = T(2) * inv;
+  const T x2 = x * t2, y2 = y * t2, z2 = z * t2;
+  *xx = x * x2, *yy = y * y2, *zz = z * z2;
+  *xy = x * y2, *xz = x * z2, *yz = y * z2;
+  *wx = w * x2, *wy = w * y2, *wz = w * z2;
+}
+
 // R(q) for a quaternion (x y z w) of squared norm 1 / inv, times the stretch S (row-major 3x3):
 // the linear part R S.
 template <typename T>
 RIGSOLVE_KERNEL_INLINE void RotationTimesStretch(T x, T y, T z, T w, T inv, const T* s, T s22, Affine<T>* a) {
-  const T t2 = T(2) * inv;
-  const T xx = x * x * t2, yy = y * y * t2, zz = z * z * t2;
-  const T xy = x * y * t2, xz = x * z * t2, yz = y * z * t2;
-  const T wx = w * x * t2, wy = w * y * t2, wz = w * z * t2;
+  T xx, yy, zz, xy, xz, yz, wx, wy, wz;
+  QuaternionProducts(x, y, z, w, inv, &xx, &yy, &zz, &xy, &xz, &yz, &wx, &wy, &wz);
   const T r00 = T(1) - (yy + zz), r01 = xy - wz, r02 = xz + wy;
   const T r10 = xy + wz, r11 = T(1) - (xx + zz), r12 = yz - wx;
   const T r20 = xz - wy, r21 = yz + wx, r22 = T(1) - (xx + yy);
@@ -398,10 +457,8 @@ RIGSOLVE_KERNEL_INLINE void RotationTimesStretch(T x, T y, T z, T w, T inv, cons
 // RotationTimesStretch gives for S = s I, up to the sign of zero).
 template <typename T>
 RIGSOLVE_KERNEL_INLINE void RotationTimesScale(T x, T y, T z, T w, T inv, T s, Affine<T>* a) {
-  const T t2 = T(2) * inv;
-  const T xx = x * x * t2, yy = y * y * t2, zz = z * z * t2;
-  const T xy = x * y * t2, xz = x * z * t2, yz = y * z * t2;
-  const T wx = w * x * t2, wy = w * y * t2, wz = w * z * t2;
+  T xx, yy, zz, xy, xz, yz, wx, wy, wz;
+  QuaternionProducts(x, y, z, w, inv, &xx, &yy, &zz, &xy, &xz, &yz, &wx, &wy, &wz);
   a->a00 = (T(1) - (yy + zz)) * s, a->a01 = (xy - wz) * s, a->a02 = (xz + wy) * s;
   a->a10 = (xy + wz) * s, a->a11 = (T(1) - (xx + zz)) * s, a->a12 = (yz - wx) * s;
   a->a20 = (xz - wy) * s, a->a21 = (yz + wx) * s, a->a22 = (T(1) - (xx + yy)) * s;
@@ -533,12 +590,55 @@ __attribute__((noinline)) void TransformBlock(Block<T, K>* __restrict blk) {
   }
 }
 
+// Software prefetch of the streams a block reads and writes, kPrefetchBlocks blocks (128 vertices)
+// ahead. The hardware prefetchers follow the input streams by themselves; what they do not hide is the
+// read-for-ownership of each output line when it is first written. With both prefetched, LBS on 1M
+// vertices (72 MB of streams) ran 1.4x faster, from 0.63 to 0.86 of the triad's bound, with no loss at
+// 10k and 100k (docs/benchmarks.md); 8 blocks ahead was no better (positions only slower), inputs or
+// outputs alone gave half the gain, prefetchnta (locality 0) was much slower.
+constexpr int kPrefetchBlocks = 4;
+
+RIGSOLVE_KERNEL_INLINE void PrefetchSpan(const char* p, size_t bytes, bool write) {
+  for (size_t o = 0; o < bytes; o += 64) {
+    if (write) {
+      __builtin_prefetch(p + o, 1, 3);
+    } else {
+      __builtin_prefetch(p + o, 0, 3);
+    }
+  }
+}
+
+// kB vertices of a 3-vector stream from vertex v: one span where a vertex's components lie within its
+// stride (packed, interleaved), else one per component array (planar).
+RIGSOLVE_KERNEL_INLINE void PrefetchVec3(const char* base, size_t s, size_t cs, size_t v, bool write) {
+  if (3 * cs <= s) {
+    PrefetchSpan(base + v * s, kB * s, write);
+  } else {
+    for (int c = 0; c < 3; ++c) PrefetchSpan(base + v * s + c * cs, kB * s, write);
+  }
+}
+
+template <typename T, int kMethod, bool kNormals>
+RIGSOLVE_KERNEL_INLINE void Prefetch(const KernelArgs<T>& args, size_t v) {
+  PrefetchVec3(args.pos, args.pos_s, args.pos_c, v, false);
+  if constexpr (kNormals) PrefetchVec3(args.nrm, args.nrm_s, args.nrm_c, v, false);
+  if constexpr (kMethod == kCor) PrefetchVec3(args.cen, args.cen_s, args.cen_c, v, false);
+  if constexpr (kMethod == kBlend) PrefetchSpan(args.alpha + v * args.alpha_s, kB * args.alpha_s, false);
+  PrefetchSpan(args.idx + v * args.idx_s, kB * args.idx_s, false);
+  PrefetchSpan(args.wgt + v * args.wgt_s, kB * args.wgt_s, false);
+  PrefetchVec3(args.opos, args.opos_s, args.opos_c, v, true);
+  if constexpr (kNormals) PrefetchVec3(args.onrm, args.onrm_s, args.onrm_c, v, true);
+}
+
 template <typename T, int kMethod, bool kNormals, int K, bool kIdentityS>
 void SkinRange(const KernelArgs<T>& args) {
   Block<T, kMethod == kLbs ? 1 : K> blk;
+  Influences<K> inf;
   const uint32_t nj = args.num_joints;
   for (size_t first = args.begin; first < args.end; first += kB) {
     const int n = args.end - first < size_t(kB) ? static_cast<int>(args.end - first) : kB;
+    // 0. Prefetch the block kPrefetchBlocks ahead, inputs and outputs.
+    if (first + (kPrefetchBlocks + 1) * kB <= args.end) Prefetch<T, kMethod, kNormals>(args, first + kPrefetchBlocks * kB);
     // 1. Load.
     LoadVec3<T>(args.pos, args.pos_s, args.pos_c, first, n, blk.px, blk.py, blk.pz);
     if constexpr (kNormals) LoadVec3<T>(args.nrm, args.nrm_s, args.nrm_c, first, n, blk.nx, blk.ny, blk.nz);
@@ -548,18 +648,12 @@ void SkinRange(const KernelArgs<T>& args) {
       for (int v = n; v < kB; ++v) blk.al[v] = T(0);
     }
     // 2. Blend.
-    for (int v = 0; v < n; ++v) {
-      const uint16_t* ji = At<uint16_t>(args.idx, first + v, args.idx_s);
-      const float* wi = At<float>(args.wgt, first + v, args.wgt_s);
-      if constexpr (kMethod != kDqs) BlendLinear<T, K>(args.linear, nj, ji, wi, blk.lin[v]);
-      if constexpr (kMethod != kLbs) {
-        BlendRigid<T, kMethod, K, kIdentityS>(args.rigid, nj, ji, wi, &blk, v);
-      }
+    LoadInfluences<T, K>(args, first, n, &inf);
+    for (int v = 0; v < kB; ++v) {
+      if constexpr (kMethod != kDqs) BlendLinear<T, K>(args.linear, &inf, v, blk.lin[v]);
+      if constexpr (kMethod != kLbs) StageRigid<T, K, kIdentityS>(args.rigid, &inf, &blk, v);
     }
-    for (int v = n; v < kB; ++v) {  // padding lanes: zero linear entries, identity rigid ones
-      SetIdentityRigid(&blk, v);
-      for (int c = 0; c < kL; ++c) blk.lin[v][c] = T(0);
-    }
+    if constexpr (kMethod != kLbs) StageRigidWeights<T, kMethod, K, kIdentityS>(nj, &inf, &blk);
     // 3. Transform, vectorised across the block's vertices.
     TransformBlock<T, kMethod, kNormals, (kMethod == kLbs ? 1 : K), kIdentityS>(&blk);
     // 4. Store.

@@ -61,6 +61,8 @@ struct Mesh {
   std::vector<double> positions, normals, centres;  // V x 3
   std::vector<uint16_t> joints;                     // V x kStride
   std::vector<float> weights;                       // V x kStride
+  std::vector<uint16_t> packed_joints;              // the same, V x k (no gaps between vertices)
+  std::vector<float> packed_weights;
   std::vector<float> blend;                         // V
 };
 
@@ -99,7 +101,21 @@ Mesh RandomMesh(std::mt19937& rng, int num_vertices, int k, int num_joints) {
     }
     m.blend.push_back(static_cast<float>(u(rng)));
   }
+  for (int v = 0; v < num_vertices; ++v) {
+    for (int i = 0; i < k; ++i) {
+      m.packed_joints.push_back(m.joints[v * Mesh::kStride + i]);
+      m.packed_weights.push_back(m.weights[v * Mesh::kStride + i]);
+    }
+  }
   return m;
+}
+
+// Sets every weight of every 13th vertex to zero: the kernels' stand-in pivot path (a caller's error
+// that must still give what the templates give).
+void ZeroSomeWeightRows(Mesh* m) {
+  for (int v = 6; v < m->num_vertices; v += 13) {
+    for (int i = 0; i < m->k; ++i) m->weights[v * Mesh::kStride + i] = m->packed_weights[v * m->k + i] = 0.0f;
+  }
 }
 
 // The reference: the per-vertex templates in double.
@@ -195,9 +211,11 @@ Vector3d Read(const Vec3Stream<T>& s, size_t v) {
                   *reinterpret_cast<const T*>(p + 2 * s.component_stride));
 }
 
+// packed_influences: indices and weights as V x k arrays (the kernels' packed fast path), else with
+// the mesh's stride of kStride values.
 template <typename T>
 SkinningJob<T> MakeJob(SkinningMethod method, const SkinningPalette<T>& palette, const Mesh& m, Buffers<T>& b,
-                       bool normals) {
+                       bool normals, bool packed_influences = false) {
   SkinningJob<T> job;
   job.method = method;
   job.influences = m.k;
@@ -210,8 +228,14 @@ SkinningJob<T> MakeJob(SkinningMethod method, const SkinningPalette<T>& palette,
     job.in_normals = b.nrm;
     job.out_normals = b.onrm;
   }
-  job.joint_indices = {m.joints.data(), static_cast<size_t>(m.num_vertices), Mesh::kStride * sizeof(uint16_t)};
-  job.joint_weights = {m.weights.data(), static_cast<size_t>(m.num_vertices), Mesh::kStride * sizeof(float)};
+  const size_t nv = static_cast<size_t>(m.num_vertices);
+  if (packed_influences) {
+    job.joint_indices = {m.packed_joints.data(), nv, m.k * sizeof(uint16_t)};
+    job.joint_weights = {m.packed_weights.data(), nv, m.k * sizeof(float)};
+  } else {
+    job.joint_indices = {m.joints.data(), nv, Mesh::kStride * sizeof(uint16_t)};
+    job.joint_weights = {m.weights.data(), nv, Mesh::kStride * sizeof(float)};
+  }
   job.cor_centres = b.cen;
   job.blend_factors = {m.blend.data(), static_cast<size_t>(m.num_vertices), sizeof(float)};
   return job;
@@ -242,29 +266,36 @@ void ExpectKernelMatchesTemplates(bool rigid) {
   SkinningPalette<T> palette(num_joints);
   ASSERT_TRUE(palette.Update(skinning).ok());
   ASSERT_EQ(palette.identity_stretch(), rigid);
-  const int num_vertices = 77;  // three blocks, the last partial
+  // Eleven blocks of 32, the last partial: past the kernels' prefetch distance (4 blocks ahead).
+  const int num_vertices = 333;
   for (int k = 1; k <= kMaxJobInfluences; ++k) {
-    const Mesh mesh = RandomMesh(rng, num_vertices, k, num_joints);
+    Mesh mesh = RandomMesh(rng, num_vertices, k, num_joints);
+    ZeroSomeWeightRows(&mesh);
     for (SkinningMethod method : kAllMethods) {
       const Reference ref = ReferenceSkin(method, skinning, mesh);
       for (Layout layout : {Layout::kPacked, Layout::kInterleaved, Layout::kPlanar}) {
         for (bool normals : {false, true}) {
           for (SkinningIsa isa : SupportedIsas()) {
-            ASSERT_TRUE(internal::SetIsaOverride(isa));
-            Buffers<T> b = MakeBuffers<T>(mesh, layout);
-            const SkinningJob<T> job = MakeJob(method, palette, mesh, b, normals);
-            ASSERT_TRUE(job.Run().ok()) << job.Validate().ToString();
-            double worst_p = 0, worst_n = 0;
-            for (int v = 0; v < num_vertices; ++v) {
-              worst_p = std::max(worst_p, (Read(job.out_positions, v) - ref.positions[v]).norm());
-              if (normals) worst_n = std::max(worst_n, (Read(job.out_normals, v) - ref.normals[v]).norm());
-            }
-            EXPECT_LT(worst_p, Tolerance<T>()) << SkinningMethodName(method) << " k=" << k << " "
-                                               << LayoutName(layout) << " " << internal::SkinningIsaName(isa);
-            EXPECT_LT(worst_n, 5 * Tolerance<T>()) << SkinningMethodName(method) << " k=" << k << " "
-                                                   << LayoutName(layout) << " " << internal::SkinningIsaName(isa);
-            if (!normals) {  // positions only: the normal stream is left alone
-              EXPECT_EQ(Read(b.onrm, 0), Vector3d(-7, -7, -7));
+            for (bool packed_influences : {false, true}) {
+              ASSERT_TRUE(internal::SetIsaOverride(isa));
+              Buffers<T> b = MakeBuffers<T>(mesh, layout);
+              const SkinningJob<T> job = MakeJob(method, palette, mesh, b, normals, packed_influences);
+              ASSERT_TRUE(job.Run().ok()) << job.Validate().ToString();
+              double worst_p = 0, worst_n = 0;
+              for (int v = 0; v < num_vertices; ++v) {
+                worst_p = std::max(worst_p, (Read(job.out_positions, v) - ref.positions[v]).norm());
+                if (normals) worst_n = std::max(worst_n, (Read(job.out_normals, v) - ref.normals[v]).norm());
+              }
+              const char* influences = packed_influences ? " packed influences" : " strided influences";
+              EXPECT_LT(worst_p, Tolerance<T>()) << SkinningMethodName(method) << " k=" << k << " "
+                                                 << LayoutName(layout) << " " << internal::SkinningIsaName(isa)
+                                                 << influences;
+              EXPECT_LT(worst_n, 5 * Tolerance<T>()) << SkinningMethodName(method) << " k=" << k << " "
+                                                     << LayoutName(layout) << " " << internal::SkinningIsaName(isa)
+                                                     << influences;
+              if (!normals) {  // positions only: the normal stream is left alone
+                EXPECT_EQ(Read(b.onrm, 0), Vector3d(-7, -7, -7));
+              }
             }
           }
         }
