@@ -225,6 +225,51 @@ def main():
                  all(r[1] == "converged" for r in rows2) and worst_p < 1e-5 and worst_o < 1e-4,
                  f"statuses {[r[1] for r in rows2]}, worst {worst_p:g} m {worst_o:g} rad")
 
+    # Run 3, tracking: the right hand jumps to a far spot and stays there. With --max-joint-step the
+    # answers glide (no rotation moves more than the step per parameter: at most 3 steps of angle for a
+    # 3-parameter joint), the jump reports budget_exhausted, and the glide ends converged; without it
+    # the jump is taken in one problem.
+    p3 = os.path.join(a.out, "p3.csv")
+    with open(p3, "w") as f:
+        f.write("id,effector,px,py,pz,qx,qy,qz,qw,weight\n")
+        for i in range(60):
+            x, y, z = (-0.3, 1.0, 0.2) if i < 3 else (-0.35, 1.35, -0.05)
+            f.write(f"t{i},hand_r,{x},{y},{z},,,,,\n")
+            f.write(f"t{i},foot_r,-0.08,0.08,0.0,,,,,\n")
+            f.write(f"t{i},foot_l,0.08,0.08,0.0,,,,,\n")
+    step = 0.05
+
+    def largest_rotation_change(path):
+        header3, rows3 = read_solutions(path)
+        worst = 0.0
+        for prev, cur in zip(rows3, rows3[1:]):
+            _, lp = solution_locals(header3, prev)
+            names, lc = solution_locals(header3, cur)
+            for n in names:
+                worst = max(worst, qangle(lp[n][0], lc[n][0]))
+        return rows3, worst
+
+    s3 = os.path.join(a.out, "s3.csv")
+    track = ["--start", "previous", "--previous-weight", "1e-4"]
+    rc, out, err = run([a.rigsolve, "ik", glb, "--rig", a.rig, "--problems", p3, "-o", s3] + track)
+    ck.check("ik tracking run exits 0", rc == 0, err)
+    _, free_jump = largest_rotation_change(s3)
+    rc, out, err = run([a.rigsolve, "ik", glb, "--rig", a.rig, "--problems", p3, "-o", s3] + track +
+                       ["--max-joint-step", str(step), "--null-space-avoidance", "0.1"])
+    ck.check("ik tracking run with --max-joint-step exits 0", rc == 0, err)
+    rows3, capped_jump = largest_rotation_change(s3)
+    statuses3 = [r[1] for r in rows3]
+    ck.check("without --max-joint-step the jump is taken at once", free_jump > 3 * step, f"largest change {free_jump:g} rad")
+    ck.check("--max-joint-step bounds every joint's change per problem", capped_jump <= 3 * step + 1e-9,
+             f"largest change {capped_jump:g} rad, bound {3 * step:g}")
+    ck.check("--max-joint-step reports the glide as budget_exhausted, then converges",
+             "budget_exhausted" in statuses3 and statuses3[-1] == "converged", str(statuses3))
+    for bad_args, message in [(["--max-joint-step", "0.1"], "need --start previous"),
+                              (["--start", "previous", "--null-space-avoidance", "0.1"], "needs --previous-weight"),
+                              (track + ["--max-joint-step", "0.1", "--ceres-problem"], "built-in solver only")]:
+        rc, out, err = run([a.rigsolve, "ik", glb, "--rig", a.rig, "--problems", p3, "-o", os.path.join(a.out, "never.csv")] + bad_args)
+        ck.check(f"tracking options misused: {message}", rc == 1 and message in err, err)
+
     for solver in ["ccd", "fabrik"]:
         rc, out, err = run([a.rigsolve, "ik", glb, "--rig", a.rig, "--problems", p1, "-o", os.path.join(a.out, f"s_{solver}.csv"),
                             "--solver", solver, "--budget-us", "20000"])

@@ -1,5 +1,10 @@
 // rigsolve ik MODEL.glb --rig RIG.json --problems P.csv -o S.csv [--start rest|mid-range|previous]
 //     [--restarts N] [--budget-us N] [--max-iterations N] [--seed N] [--solver ceres|ccd|fabrik] [--ceres-problem]
+//     [--previous-weight W] [--max-joint-step RAD] [--null-space-avoidance GAIN]
+//
+// The last three are IkSolverOptions' frame-to-frame tracking options (docs/ik-rig.md): they act on warm
+// starts only, so they need --start previous (each problem starts from the previous answer) and the
+// ceres solver.
 //
 // P.csv (header row `id,effector,px,py,pz,qx,qy,qz,qw,weight`): rows sharing an id are one problem with
 // several effectors (named as in the rig file); an empty quaternion means a position target, a full
@@ -113,6 +118,18 @@ int RunIk(const IkOptions& options) {
 #ifndef RIGSOLVE_HAVE_FABRIK
   if (fabrik) return Fail("--solver fabrik is not available in this build (no rigsolve/ik/fabrik.h)");
 #endif
+  const bool tracking = options.previous_weight > 0 || options.max_joint_step > 0 || options.null_space_avoidance > 0;
+  if (tracking && (options.start != "previous" || ccd || fabrik)) {
+    return Fail("--previous-weight, --max-joint-step and --null-space-avoidance act on warm starts: they need "
+                "--start previous and --solver ceres");
+  }
+  if (options.max_joint_step > 0 && options.ceres_problem) {
+    return Fail("--max-joint-step applies to the built-in solver only, not to --ceres-problem");
+  }
+  if (options.null_space_avoidance > 0 && options.previous_weight <= 0) {
+    return Fail("--null-space-avoidance needs --previous-weight > 0 (it moves the start along the null space of "
+                "the pull towards the previous answer)");
+  }
   if ((ccd || fabrik) && (options.restarts > 0 || options.ceres_problem)) {
     Warn("--restarts and --ceres-problem apply to --solver ceres only; ignored");
   }
@@ -136,6 +153,9 @@ int RunIk(const IkOptions& options) {
   so.max_time_us = options.budget_us;
   so.max_iterations = options.max_iterations;
   so.seed = options.seed;
+  so.previous_weight = options.previous_weight;
+  so.max_joint_step = options.max_joint_step;
+  so.null_space_avoidance = options.null_space_avoidance;
   if (Status s = so.Validate(); !s.ok()) return Fail(s.message());
   std::map<std::string, std::unique_ptr<IkSolver>> solvers;
 #ifdef RIGSOLVE_HAVE_CCD

@@ -50,6 +50,10 @@ struct IkOptions {
   uint64_t seed = 0;
   std::string solver = "ceres";     // ceres | ccd | fabrik
   bool ceres_problem = false;       // the ceres::Problem backend instead of the built-in LM
+  // Frame-to-frame tracking with --start previous (IkSolverOptions of the same names; 0: off).
+  double previous_weight = 0;
+  double max_joint_step = 0;
+  double null_space_avoidance = 0;
 };
 int RunIk(const IkOptions& options);
 

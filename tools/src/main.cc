@@ -56,6 +56,15 @@ int main(int argc, char** argv) {
   ik_cmd->add_option("--solver", ik.solver, "ceres: rigsolve's bounded Levenberg-Marquardt; ccd, fabrik: baselines")
       ->check(CLI::IsMember({"ceres", "ccd", "fabrik"}))->capture_default_str();
   ik_cmd->add_flag("--ceres-problem", ik.ceres_problem, "Solve through a ceres::Problem (reference backend) instead of the built-in solver");
+  ik_cmd->add_option("--previous-weight", ik.previous_weight,
+                     "With --start previous: pull towards the previous answer (1e-4 for tracking; docs/ik-rig.md)")
+      ->check(CLI::NonNegativeNumber)->capture_default_str();
+  ik_cmd->add_option("--max-joint-step", ik.max_joint_step,
+                     "With --start previous: no rotation parameter moves more than this many radians a problem (0: off)")
+      ->check(CLI::NonNegativeNumber)->capture_default_str();
+  ik_cmd->add_option("--null-space-avoidance", ik.null_space_avoidance,
+                     "With --start previous and --previous-weight: null-space steps away from the joint limits (gain; 0: off)")
+      ->check(CLI::NonNegativeNumber)->capture_default_str();
 
   FitPoseOptions fit_pose;
   CLI::App* fit_pose_cmd = app.add_subcommand("fit-pose", "Fit skeleton poses to observed OBJ frames or markers (docs/fitting.md)");
