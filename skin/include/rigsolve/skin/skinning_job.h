@@ -70,7 +70,9 @@
 // whole-vector FMAs, then the block is transformed in structure-of-arrays loops the compiler vectorises
 // across vertices. The library is built for baseline x86-64 and dispatches at run time to AVX2+FMA or
 // AVX-512 code where the CPU has it (no -march=native needed). Packed (V x 3) and planar streams have
-// vectorised load/store paths; other strides take a scalar gather. Partition a mesh by influence count
+// vectorised load/store paths; other strides take a scalar gather, and packed V x k indices and weights
+// a vectorised one. Each block prefetches the streams of the block 128 vertices ahead, the outputs for
+// writing (what lets large meshes run near the memory bound). Partition a mesh by influence count
 // (PartitionByInfluenceCount) and run one job per count: the cost grows with k. Figures:
 // docs/benchmarks.md.
 #pragma once
