@@ -22,7 +22,6 @@
 #include "rigsolve/fitting/transform_fit.h"
 #include "rigsolve/fitting/weight_fit.h"
 #include "rigsolve/rig/fk.h"
-#include "rigsolve/skin/rigid_stretch.h"
 
 namespace rigsolve {
 namespace {
@@ -571,7 +570,7 @@ Transforms UnpackTransforms(const Eigen::VectorXd& x, int num_frames, int num_bo
       for (int c = 0; c < 3; ++c) {
         for (int r = 0; r < 3; ++r) m(r, c) = x(i++);
       }
-      t[f][b].linear() = PolarRotation<double>(m);
+      t[f][b].linear() = internal::NearestRotation(m);
       for (int r = 0; r < 3; ++r) t[f][b].translation()(r) = x(i++) * scale;
     }
   }

@@ -439,7 +439,7 @@ FrameResult FitFrame(const Shared& s, int f, std::vector<Bone>* bones_out) {
   for (int j = 0; j < s.nj; ++j) {
     if (!s.p->initial.empty()) {
       const Affine3<double>& m = s.p->initial[f][j];
-      bones[j].r = PolarRotation<double>(m.linear());
+      bones[j].r = internal::NearestRotation(m.linear());
       bones[j].t = m.translation();
     } else if (!s.bone_vertices[j].empty()) {  // rigid attachment of the bone's vertices
       gather(j);

@@ -857,8 +857,10 @@ Status FitWeights(const WeightFitProblem& problem, const WeightFitOptions& optio
     std::vector<double> change(fit.nv, 0.0);
     rep.termination = WeightFitTermination::kMaxSweeps;
     for (int sweep = 0; sweep < options.max_sweeps && !loop.cancelled(); ++sweep) {
-      // The previous stage's RMSE (the last sweep's is rmse_after, pushed below).
-      rep.sweep_rmse.push_back(StateRmse(fit, loop));
+      // The previous stage's RMSE (the last sweep's is rmse_after, pushed below). Only a caller's
+      // report can read it: skip the evaluation (a copy of the state and F skinned points per vertex)
+      // without one.
+      if (report != nullptr) rep.sweep_rmse.push_back(StateRmse(fit, loop));
       for (const std::vector<int>& cls : classes) {
         loop.ForEach(static_cast<int>(cls.size()), sweep_cost, [&](int i) {
           const int v = cls[i];

@@ -149,6 +149,13 @@ bool IkSolverOptions::IsValid(std::string* error) const {
     return fail("null_space_avoidance_step must be finite and > 0");
   }
   if (!(max_joint_step >= 0) || !std::isfinite(max_joint_step)) return fail("max_joint_step must be finite and >= 0");
+  if (null_space_avoidance > 0 && !(previous_weight > 0)) {
+    return fail("null_space_avoidance > 0 needs previous_weight > 0 (it moves the start along the null space of the pull "
+                "towards the pose passed in)");
+  }
+  if (max_joint_step > 0 && backend == IkBackend::kCeres) {
+    return fail("max_joint_step > 0 applies to the built-in solver only (IkBackend::kProjectedLm), not to IkBackend::kCeres");
+  }
   if (!(initial_trust_region_radius > 0) || !std::isfinite(initial_trust_region_radius)) {
     return fail("initial_trust_region_radius must be finite and > 0");
   }
@@ -1097,7 +1104,9 @@ void IkSolver::Solve(std::span<const IkTarget> targets, Pose* pose, IkReport* re
   // targets, the ordinary solve below finds x_far and the answer moves towards it by at most the step.
   const bool step_capped = o.start == IkStart::kPose && o.max_joint_step > 0 && !s.ceres;
   bool held_back = false;
+  int box_attempts = 0;  // the solve within the step box counts as an attempt (restarts = attempts - 1)
   if (step_capped) {
+    ++box_attempts;
     SetStepBox(s, true);
     IkAttemptEnd end = run_attempt(s.use_regularization, true);
     if (end == IkAttemptEnd::kStalled && s.use_regularization && o.polish) end = run_attempt(false, true);
@@ -1151,7 +1160,7 @@ void IkSolver::Solve(std::span<const IkTarget> targets, Pose* pose, IkReport* re
   if (step_capped) s.rig->PoseToParams(*pose, s.x_last.data());
   EvaluateTargets(*s.rig, *pose, targets, report, s.model);
   report->iterations = s.iterations_used;
-  report->restarts = attempts - 1;
+  report->restarts = std::max(0, box_attempts + attempts - 1);
   if (within) {
     report->status = IkStatus::kConverged;
     report->message.clear();

@@ -20,7 +20,6 @@ Result<GltfDocument> RiggedMeshDocument(const Skeleton& skeleton, MeshPrimitive 
   if (!animation.ok()) return animation.status();
   GltfDocument doc;
   doc.skins.push_back({name, skeleton, {}});
-  primitive.influence_sets = (primitive.weights.influences + 3) / 4;
   Mesh mesh;
   mesh.name = name;
   mesh.skin = 0;

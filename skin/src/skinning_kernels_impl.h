@@ -241,10 +241,7 @@ RIGSOLVE_KERNEL_INLINE void LoadInfluences(const KernelArgs<T>& args, size_t fir
   const uint32_t nj = args.num_joints;
   if (n == kB && args.idx_s == K * sizeof(uint16_t)) {  // packed V x k indices
     const uint16_t* __restrict src = At<uint16_t>(args.idx, first, args.idx_s);
-    for (int t = 0; t < kB * K; ++t) {
-      const uint32_t j = src[t];
-      inf->off[t] = (j < nj ? j : nj) * kL;
-    }
+    for (int t = 0; t < kB * K; ++t) inf->off[t] = Clamp(src[t], nj) * kL;
   } else {
     for (int v = 0; v < n; ++v) {
       const uint16_t* ji = At<uint16_t>(args.idx, first + v, args.idx_s);
@@ -593,9 +590,8 @@ __attribute__((noinline)) void TransformBlock(Block<T, K>* __restrict blk) {
 // Software prefetch of the streams a block reads and writes, kPrefetchBlocks blocks (128 vertices)
 // ahead. The hardware prefetchers follow the input streams by themselves; what they do not hide is the
 // read-for-ownership of each output line when it is first written. With both prefetched, LBS on 1M
-// vertices (72 MB of streams) ran 1.4x faster, from 0.63 to 0.86 of the triad's bound, with no loss at
-// 10k and 100k (docs/benchmarks.md); 8 blocks ahead was no better (positions only slower), inputs or
-// outputs alone gave half the gain, prefetchnta (locality 0) was much slower.
+// vertices (72 MB of streams) reaches 0.86 of the triad's bound (docs/benchmarks.md); inputs or outputs
+// alone, longer distances and prefetchnta were no better or slower.
 constexpr int kPrefetchBlocks = 4;
 
 RIGSOLVE_KERNEL_INLINE void PrefetchSpan(const char* p, size_t bytes, bool write) {

@@ -15,6 +15,7 @@
 #include "common/generated_sequences.h"
 #include "fitting/fit_fixtures.h"
 #include "rigsolve/fitting/weight_fit.h"
+#include "rigsolve/skin/volume.h"
 
 namespace rigsolve {
 namespace {
@@ -112,22 +113,11 @@ TEST(GeneratedSequenceValidity, MeetsItsContract) {
 
     // A closed mesh wound outward: every edge in exactly two triangles, once each way; positive volume.
     ASSERT_EQ(g.triangles.size() % 3, 0u);
-    std::map<std::pair<uint32_t, uint32_t>, int> edges;
-    double volume = 0;
-    for (size_t t = 0; t < g.triangles.size(); t += 3) {
-      for (int e = 0; e < 3; ++e) {
-        ASSERT_LT(g.triangles[t + e], static_cast<uint32_t>(nv));
-        ++edges[{g.triangles[t + e], g.triangles[t + (e + 1) % 3]}];
-      }
-      const Eigen::Vector3d a = g.rest.row(g.triangles[t]), b = g.rest.row(g.triangles[t + 1]),
-                            c = g.rest.row(g.triangles[t + 2]);
-      volume += a.dot(b.cross(c)) / 6;
-    }
-    for (const auto& [e, n] : edges) {
-      ASSERT_EQ(n, 1);
-      ASSERT_EQ(edges.count({e.second, e.first}), 1u);
-    }
-    EXPECT_GT(volume, 0);
+    const Status closed = CheckClosedMesh(nv, g.triangles);
+    ASSERT_TRUE(closed.ok()) << closed.message();
+    const Result<double> volume = ClosedMeshVolume(g.rest, g.triangles);
+    ASSERT_TRUE(volume.ok());
+    EXPECT_GT(*volume, 0);
 
     // The rest pose reproduces the rest mesh under both methods.
     const std::vector<Affine3<double>> rest_skinning = testing::SkinningFor(g.skeleton, RestPose(g.skeleton));
@@ -212,8 +202,14 @@ TEST(GeneratedSequenceResult, WeightFitFromTrueTransformsRecoversTheWeights) {
     for (SkinningMethod method : {SkinningMethod::kLbs, SkinningMethod::kDqs}) {
       if (method == SkinningMethod::kDqs && p.vertices > 10000) continue;
       SCOPED_TRACE(Name(p) + " " + SkinningMethodName(method));
-      GeneratedSequence g = Sequence(p);
-      if (method != SkinningMethod::kLbs) DeformSequence(&g, method);
+      // The cached LBS sequence by reference; a copy only to deform it the other way.
+      const GeneratedSequence& cached = Sequence(p);
+      GeneratedSequence deformed;
+      if (method != SkinningMethod::kLbs) {
+        deformed = cached;
+        DeformSequence(&deformed, method);
+      }
+      const GeneratedSequence& g = method != SkinningMethod::kLbs ? deformed : cached;
       const int nj = g.skeleton.num_joints();
       WeightFitProblem problem;
       problem.rest = &g.rest;

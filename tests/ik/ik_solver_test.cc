@@ -240,7 +240,7 @@ TEST(IkSolverResult, SolveAllocatesNothing) {
                                    IkTarget::Aim(rig.FindEffector("wrist"), Vector3d::UnitY(), p + Vector3d(0, 0, 1))};
   targets[2].weight = 0.1;
   // Plain warm starts; then with previous-frame regularisation, null-space limit avoidance and a step
-  // box small enough that some frames are held back (the glide path).
+  // box small enough that some frames miss within it and take the second, uncapped solve.
   for (int variant = 0; variant < 2; ++variant) {
     IkSolverOptions o;
     o.max_restarts = 3;
@@ -270,10 +270,12 @@ TEST(IkSolverResult, SolveAllocatesNothing) {
         EXPECT_EQ(testing::ThreadMallocCalls() - mallocs, 0) << variant << " " << i;
       }
       EXPECT_NE(report.status, IkStatus::kInvalidInput);
-      held += report.status != IkStatus::kConverged;  // the step box held it: the second, uncapped solve ran
+      // Not converged within the step box (here the moving target ends out of reach): the second,
+      // uncapped solve ran too, so both paths were checked for allocations.
+      held += report.status != IkStatus::kConverged;
     }
     if (variant == 1) {
-      EXPECT_GT(held, 0) << "the step box never held a frame back";
+      EXPECT_GT(held, 0) << "no frame needed the second, uncapped solve";
     }
   }
   // The counters work: a vector allocates.
@@ -448,6 +450,7 @@ TEST(IkSolverResult, MaxJointStepGlidesToAFarTarget) {
     for (int i = 0; i < rig.num_params(); ++i) ASSERT_LE(std::abs(x[i] - last[i]), 0.05 + 1e-12) << "frame " << frames;
     last = x;
     EXPECT_TRUE(PoseWithinLimits(rig, pose));
+    EXPECT_GE(report.restarts, 0) << "frame " << frames;
     if (report.status == IkStatus::kConverged) break;
     ASSERT_EQ(report.status, IkStatus::kBudgetExhausted) << report.message;
     EXPECT_NE(report.message.find("per-frame joint step"), std::string::npos) << report.message;
@@ -459,7 +462,29 @@ TEST(IkSolverResult, MaxJointStepGlidesToAFarTarget) {
   // A small move within the step converges in one frame.
   std::vector<IkTarget> near = far;
   near[0].position += Vector3d(0.003, 0, 0);
-  EXPECT_EQ(solver->Solve(near, &pose).status, IkStatus::kConverged);
+  const IkReport near_report = solver->Solve(near, &pose);
+  EXPECT_EQ(near_report.status, IkStatus::kConverged);
+  EXPECT_GE(near_report.restarts, 0);
+  EXPECT_EQ(near_report.restarts, 0) << "converged within the step box: no restart";
+}
+
+// Option combinations the solver would otherwise ignore are rejected by validation.
+TEST(IkSolverOptions, ValidateRejectsIgnoredTrackingOptions) {
+  IkSolverOptions o;
+  o.null_space_avoidance = 0.1;  // previous_weight 0
+  Status s = o.Validate();
+  EXPECT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("previous_weight"), std::string::npos) << s.message();
+  o.previous_weight = 1e-4;
+  EXPECT_TRUE(o.Validate().ok()) << o.Validate().message();
+  IkSolverOptions c;
+  c.backend = IkBackend::kCeres;
+  c.max_joint_step = 0.05;
+  std::string error;
+  EXPECT_FALSE(c.IsValid(&error));
+  EXPECT_NE(error.find("built-in solver only"), std::string::npos) << error;
+  c.backend = IkBackend::kProjectedLm;
+  EXPECT_TRUE(c.IsValid(&error)) << error;
 }
 
 TEST(IkSolverResult, StiffnessHoldsAJointBack) {
@@ -638,8 +663,8 @@ TEST(IkSolverResult, TemporalCoherencePanda) {
 // ... and with pose targets (a 1-D null space, see ik_solver.h "Temporal coherence"): without the step
 // box 8 of these 20 paths jump, by 0.2 to 3.1 rad, where the piece of the self-motion curve the arm is on
 // dies against the limits. With max_joint_step no joint moves more than 0.08 rad between frames; the
-// frames that glide to another branch report budget_exhausted (about 30 frames per change of branch,
-// up to 15 % of the worst path, 1.7 % of all the frames).
+// frames that glide to another branch report budget_exhausted (up to 15 % of the worst path, 1.7 % of
+// all the frames; see ik_solver.h for the DISABLED_CoherenceSweep command that prints these figures).
 TEST(IkSolverResult, TemporalCoherencePandaPose) {
   IkSolverOptions o;
   o.previous_weight = 1e-4;

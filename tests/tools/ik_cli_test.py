@@ -259,6 +259,9 @@ def main():
     ck.check("ik tracking run with --max-joint-step exits 0", rc == 0, err)
     rows3, capped_jump = largest_rotation_change(s3)
     statuses3 = [r[1] for r in rows3]
+    print(f"INFO tracking: largest joint rotation change {free_jump:.3f} rad without --max-joint-step, "
+          f"{capped_jump:.3f} rad with --max-joint-step {step}; {statuses3.count('budget_exhausted')} of "
+          f"{len(statuses3)} problems budget_exhausted")
     ck.check("without --max-joint-step the jump is taken at once", free_jump > 3 * step, f"largest change {free_jump:g} rad")
     ck.check("--max-joint-step bounds every joint's change per problem", capped_jump <= 3 * step + 1e-9,
              f"largest change {capped_jump:g} rad, bound {3 * step:g}")

@@ -24,6 +24,7 @@
 #include "fit_report.h"
 #include "rigsolve/fitting/pose_fit.h"
 #include "rigsolve/ik/ik_rig_json.h"
+#include "rigsolve/io/gltf_rigged_mesh.h"
 
 namespace rigsolve::cli {
 namespace {
@@ -201,12 +202,7 @@ int RunFitPose(const FitPoseOptions& options) {
   if (!animation.ok()) return Fail(options.file + ": " + animation.status().message());
   GltfDocument out = model->doc;
   out.animations.assign(1, std::move(*animation));
-  int influence_sets = 1;
-  for (const Mesh& mesh : out.meshes) {
-    for (const MeshPrimitive& p : mesh.primitives) influence_sets = std::max(influence_sets, (p.weights.influences + 3) / 4);
-  }
-  GltfWriteOptions write;
-  write.influence_sets = influence_sets;
+  const GltfWriteOptions write = AllInfluencesWriteOptions(out);
   if (Status s = WriteFileAtomically(options.output, inputs, [&](const std::string& temp) { return WriteGlb(temp, out, write); }); !s.ok()) {
     return Fail(s.message());
   }

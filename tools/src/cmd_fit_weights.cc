@@ -79,6 +79,8 @@ int RunFitWeights(const FitWeightsOptions& options) {
               100 * compare.same_dominant_fraction, report.rmse_before, report.rmse_after);
 
   GltfDocument out = model->doc;
+  // Blue exact, red the worst vertex of the whole mesh: one colour per vertex, sliced per part below.
+  const Points3d colors = options.error_colors ? ErrorColors(report.vertex_rmse) : Points3d();
   for (const SkinnedMeshSet::Part& part : model->mesh.parts) {
     SkinWeights w = SkinWeights::Zeros(part.num_vertices, weights.influences);
     for (int v = 0; v < part.num_vertices; ++v) {
@@ -89,10 +91,7 @@ int RunFitWeights(const FitWeightsOptions& options) {
     }
     MeshPrimitive& prim = out.meshes[part.mesh].primitives[part.primitive];
     prim.weights = std::move(w);
-    if (options.error_colors) {  // blue exact, red the worst vertex of the whole mesh
-      prim.colors = ErrorColors(report.vertex_rmse).middleRows(part.first_vertex, part.num_vertices);
-    }
-    prim.influence_sets = (weights.influences + 3) / 4;
+    if (options.error_colors) prim.colors = colors.middleRows(part.first_vertex, part.num_vertices);
   }
   const GltfWriteOptions write = AllInfluencesWriteOptions(out);
   std::vector<std::string> inputs = seq->files;

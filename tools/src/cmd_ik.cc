@@ -123,6 +123,7 @@ int RunIk(const IkOptions& options) {
     return Fail("--previous-weight, --max-joint-step and --null-space-avoidance act on warm starts: they need "
                 "--start previous and --solver ceres");
   }
+  // The next two are also IkSolverOptions::Validate rules (checked below); kept here to word them by flag.
   if (options.max_joint_step > 0 && options.ceres_problem) {
     return Fail("--max-joint-step applies to the built-in solver only, not to --ceres-problem");
   }

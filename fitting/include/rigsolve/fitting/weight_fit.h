@@ -131,7 +131,8 @@ struct WeightFitReport {
   // The RMSE (as rmse_after) after the first pass (LBS, then DQS) and after each Gauss–Seidel sweep:
   // 1 + sweeps entries, the last equal to rmse_after (one entry without smoothing; after a cancel inside
   // a sweep, one more: the partly swept weights'). Costs one error evaluation (F skinned points per
-  // vertex) per sweep: about 2% of the fit time (CesiumMan, 30 frames, 20 sweeps).
+  // vertex) per sweep: about 2% of the fit time (CesiumMan, 30 frames, 20 sweeps), skipped when
+  // FitWeights is given no report.
   std::vector<double> sweep_rmse;
   double max_error = 0;          // largest |skinned − observed| over vertices and frames, after
   double bbox_diagonal = 0;      // s, of the rest mesh

@@ -78,7 +78,7 @@
 // rates jump more; null_space_avoidance instead steps the start along the exact null space (damped at
 // 1e-8 of trace(J Jᵀ)) down a barrier that grows without bound at the limits. Both only slow the drift:
 // as the target moves, the piece of the self-motion curve the arm is on can shrink to nothing against
-// the limits (on the 20 long random paths of the tests, 6 of 20 do, after the arm passed near a wrist or
+// the limits (on some of the 20 long random paths of the tests, after the arm passed near a wrist or
 // shoulder alignment, q6 = 0 or pi, q2 = 0, onto a piece other than the path's own), and no local rule
 // knows in advance which piece lasts. So with pose targets a jump can still come, and max_joint_step
 // turns it into a glide: the answer stays within the step of the last frame, the frames of the glide
@@ -87,8 +87,14 @@
 // to the same branch until it is within reach. max_restarts > 0 helps it find one when the branch dies.
 // Measured on those 20 pose paths (previous_weight 1e-4, 200 iterations, max_joint_step 0.08,
 // null_space_avoidance 0.1, max_restarts 10): no joint moves more than 0.08 rad between frames, 98.3 %
-// of the frames converge (the worst path 85 %: six branch changes of about 30 frames each); without the
-// step box 8 of the 20 paths jump by 0.2 to 3.1 rad.
+// of the frames converge (the worst path 85.4 %; the others glide, budget_exhausted); without the step
+// box 8 of the 20 paths jump by 0.2 to 3.1 rad. The "Franka-Panda-like 7-DOF pose" sweep line of
+//   RIGSOLVE_IK_NULL_SPACE=0.1 RIGSOLVE_IK_MAX_JOINT_STEP=0.08 RIGSOLVE_IK_RESTARTS=10
+//     build/release/tests/ik_test --gtest_also_run_disabled_tests
+//     --gtest_filter=IkSolverResult.DISABLED_CoherenceSweep
+// (one command line)
+// prints the totals (converged frames, worst path's share, worst jump); the same without
+// RIGSOLVE_IK_MAX_JOINT_STEP=0.08 prints the jumps without the box (per seed, and "seeds over 0.1").
 //
 // Report (ik_target.h): per-target errors by EvaluateTargets (the one measure every solver reports);
 // status converged (every weighted target within tolerance: max errors <= position_tolerance,
@@ -96,7 +102,8 @@
 // minimum outside tolerance: out of reach or blocked by limits; the pose is the best found),
 // budget_exhausted (the iteration or time budget ran out before any attempt ended), invalid_input (see
 // Solve); message is empty when converged. iterations counts every linear solve over all attempts,
-// restarts the attempts after the first, time_us the wall time of the whole call.
+// restarts the attempts after the first (>= 0; with max_joint_step the solve within the step box is
+// the first attempt), time_us the wall time of the whole call.
 //
 // Allocation and threads: Create allocates everything; Solve allocates nothing once `report`'s vectors
 // and message have grown to size (reuse one IkReport; the default backend only). A solver is not
@@ -168,6 +175,7 @@ struct IkSolverOptions {
   // targets' Jacobian down the gradient of the barrier Σ 1 / (1 - tᵢ²) over the bounded parameters (tᵢ in
   // [-1, 1] across the range), by null_space_avoidance (>= 0; 0 turns it off) times the projected
   // gradient, at most null_space_avoidance_step (> 0; radians for rotations) per parameter and frame.
+  // null_space_avoidance > 0 needs previous_weight > 0: IsValid / Validate reject it otherwise.
   double null_space_avoidance = 0;
   double null_space_avoidance_step = 0.02;
   // Per-frame step box for warm starts (IkStart::kPose, the default backend; >= 0, 0 turns it off): no
@@ -175,6 +183,8 @@ struct IkSolverOptions {
   // pose passed in. When the targets cannot be met within it, the answer moves towards the ordinary
   // solve's answer by that much, status budget_exhausted ("per-frame joint step ... spent"); the next
   // solves, started from the pose returned, go on towards the same solution (see above).
+  // max_joint_step > 0 with backend IkBackend::kCeres is rejected by IsValid / Validate (built-in
+  // solver only). With a cold start (rest, mid-range) it has no effect.
   double max_joint_step = 0;
 
   // Levenberg-Marquardt, as in ceres::Solver::Options.

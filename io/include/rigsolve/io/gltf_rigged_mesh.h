@@ -11,9 +11,9 @@
 //
 // The document holds one skin (`skeleton`, named `name`), one mesh (`name`) bound to it with the one
 // primitive, and one LINEAR animation (`name`) with a key per pose for every joint's translation,
-// rotation and scale (AnimationFromPoses, rig/animation.h): pose i at times[i] seconds. The primitive's
-// influence_sets is set to ceil(k / 4), so that every influence is written; its optional colours are
-// written as COLOR_0. Played back with SampleAnimation at times[i] and skinned with the weights, the
+// rotation and scale (AnimationFromPoses, rig/animation.h): pose i at times[i] seconds. How many
+// influences WriteGlb writes is GltfWriteOptions::influence_sets: AllInfluencesWriteOptions(doc) keeps
+// all k of them. The primitive's optional colours are written as COLOR_0. Played back with SampleAnimation at times[i] and skinned with the weights, the
 // mesh gives pose i's skinned mesh (glTF world space = the skeleton's model space).
 //
 // Fails with AnimationFromPoses' status (sizes disagree, times not strictly increasing, a pose with the
