@@ -10,9 +10,11 @@
 //   2. blend: per vertex, the k palette entries (16 values each) weighted and summed into one entry;
 //      the loop over the 16 values is one 512-bit FMA per influence (AVX-512), two 256-bit (AVX2) or
 //      four 128-bit (baseline); DQS / CoR / blend stage each influence's dual quaternion instead;
+//      on the AVX-512 float path the blended rows and the dual quaternions are then transposed to
+//      component-major form by hand-written shuffles (Transpose16x8 / Transpose16x4);
 //   3. transform: over the block's vertices in SoA form, entry -> affine map A|b -> position and normal;
-//      the compiler vectorises this loop across vertices (reading the blended entries transposes them
-//      with permutes);
+//      the compiler vectorises this loop across vertices (where the rows are still lane-major, reading
+//      them transposes them with its own permutes);
 //   4. store: SoA results to the strided output streams.
 // Lanes past the end of the last block are zero-filled and computed but never stored, so every vertex
 // goes through the same instructions wherever a range starts: results do not depend on how a mesh is
@@ -29,6 +31,15 @@
 
 #include "skinning_kernels.h"
 
+#if RIGSOLVE_KERNEL_VECTOR_BYTES == 64
+// Always-inline intrinsics only: no out-of-line code to merge across units. GCC 12's unmasked forms
+// start from _mm512_undefined_ps(), which -Wmaybe-uninitialized reports where they are inlined.
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
+#include <immintrin.h>
+#endif
+
 #if !defined(RIGSOLVE_KERNEL_TABLE) || !defined(RIGSOLVE_KERNEL_VECTOR_BYTES)
 #error "define RIGSOLVE_KERNEL_TABLE and RIGSOLVE_KERNEL_VECTOR_BYTES before including skinning_kernels_impl.h"
 #endif
@@ -42,6 +53,7 @@
 
 // Every helper is forced inline into its kernel: the vectoriser needs the whole block loop in one body.
 #define RIGSOLVE_KERNEL_INLINE inline __attribute__((always_inline))
+#define RIGSOLVE_KERNEL_INLINE_LAMBDA __attribute__((always_inline))
 
 namespace rigsolve::internal {
 namespace {
@@ -85,12 +97,24 @@ RIGSOLVE_KERNEL_INLINE T Rsqrt(T x) {
   return y;
 }
 
+// Where the transform loop reads a block's per-lane rows from: lane-major (qs[i][v][0..7]: each
+// influence's rigid parts, copied per vertex; lin[v][0..15]), which the vectoriser transposes as it
+// reads them, or, on the AVX-512 float path, component-major (qs[i][c][0..kB-1] straight from the
+// palette; lins[c][0..kB-1] from lin), transposed by the hand-written shuffles of Transpose16x8/x4.
+template <typename T>
+constexpr bool kSoAParts = RIGSOLVE_KERNEL_VECTOR_BYTES == 64 && std::is_same<T, float>::value;
+
+template <typename T>
+constexpr int PartIndex(int i, int v, int c) {
+  return kSoAParts<T> ? (i * 8 + c) * kB + v : (i * kB + v) * 8 + c;
+}
+
 template <typename T, int K = 1>
 struct alignas(64) Block {
   T lin[kB][kL];   // blended linear entries (LBS, CoR, blend)
   T str[kB][8];    // blended stretch s00 .. s21 (DQS, CoR, blend; unused with an identity-stretch palette)
   T s22[kB];       // and its last value (identity-stretch palette: Σ w_i, the blend being (Σ w_i) I)
-  T qs[K][kB][8];  // each influence's real and dual parts (unweighted), before sign alignment
+  T qs[K * kB * 8];  // each influence's real and dual parts (unweighted, not sign-aligned; see PartIndex)
   T wv[K][kB];     // each influence's weight (1 on a stand-in pivot where all weights are zero)
   T px[kB], py[kB], pz[kB];
   T nx[kB], ny[kB], nz[kB];
@@ -99,6 +123,7 @@ struct alignas(64) Block {
   T ox[kB], oy[kB], oz[kB];
   T onx[kB], ony[kB], onz[kB];
   T aff[12][kB];   // per-lane affine maps A|b (DQS, CoR, blend: computed in one pass, applied in another)
+  T lins[12][kB];  // lin's 12 values component-major, where kSoAParts (TransposeLinear)
 };
 
 template <typename T>
@@ -277,15 +302,16 @@ RIGSOLVE_KERNEL_INLINE void SetIdentityRigid(Block<T, K>* blk, int v) {
   for (int c = 0; c < 8; ++c) blk->str[v][c] = T(0);
   blk->str[v][0] = blk->str[v][4] = blk->s22[v] = T(1);  // S = I
   for (int i = 0; i < K; ++i) {
-    for (int c = 0; c < 8; ++c) blk->qs[i][v][c] = T(0);
+    for (int c = 0; c < 8; ++c) blk->qs[PartIndex<T>(i, v, c)] = T(0);
     blk->wv[i][v] = T(0);
   }
-  blk->qs[0][v][3] = T(1);  // real = identity rotation
+  blk->qs[PartIndex<T>(0, v, 3)] = T(1);  // real = identity rotation
   blk->wv[0][v] = T(1);
 }
 
 // Rigid blend as dqs.h / cor.h do it, in two steps. Here, per vertex (StageRigid): each influence's
-// real and dual parts (qs: unweighted, not yet sign-aligned) and, unless the palette's stretches are
+// real and dual parts (qs: unweighted, not yet sign-aligned; on the AVX-512 float path StageRigidParts
+// reads them across the block instead, CoR's real parts only) and, unless the palette's stretches are
 // all I, the stretch blend Σ w_i S_i; then across the block (StageRigidWeights) each influence's weight
 // (wv) and, for an identity-stretch palette, the stretch's scale Σ w_i (in s22, summed in the same
 // order as the full blend's diagonal, 0 + w_0 + w_1 ...: the same value). The parts are copied, not
@@ -311,7 +337,106 @@ RIGSOLVE_KERNEL_INLINE void StageRigid(const T* __restrict pal, const Influences
     Row<T, 8>::Load(s).Store(blk->str[v]);
     blk->s22[v] = s[8];
   }
-  for (int i = 0; i < K; ++i) Row<T, 8>::Load(pal + 2 * size_t(off[i]) + kQ).Store(blk->qs[i][v]);
+  if constexpr (!kSoAParts<T>) {
+    for (int i = 0; i < K; ++i) Row<T, 8>::Load(pal + 2 * size_t(off[i]) + kQ).Store(blk->qs + PartIndex<T>(i, v, 0));
+  }
+}
+
+#if RIGSOLVE_KERNEL_VECTOR_BYTES == 64
+// Values 0-7 of 16 rows (row(l): lane l's row) as 8 vectors of 16 lanes, stored at out + c * kB.
+// Two rows to a register, then three rounds of two-source shuffles that keep their inputs (unpack ps,
+// unpack pd, 128-bit blocks): 24 shuffles and no register copies for 16 x 8 values, where the
+// vectoriser's transpose of lane-major rows takes as many shuffles plus a copy for about every other
+// one. Register m holds lanes 8 g + r and 8 g + r + 4 (m = 4 g + r): the order the rounds leave in place.
+template <typename RowFn>
+RIGSOLVE_KERNEL_INLINE void Transpose16x8(RowFn row, float* __restrict out) {
+  __m512 a[8];
+#pragma GCC unroll 8
+  for (int m = 0; m < 8; ++m) {
+    const int l = 8 * (m >> 2) + (m & 3);
+    a[m] = _mm512_insertf32x8(_mm512_zextps256_ps512(_mm256_loadu_ps(row(l))), _mm256_loadu_ps(row(l + 4)), 1);
+  }
+  __m512d u[8];  // u[2 j + h]: unpack lo (h = 0) / hi (h = 1) of registers 2 j, 2 j + 1
+#pragma GCC unroll 4
+  for (int j = 0; j < 4; ++j) {
+    u[2 * j] = _mm512_castps_pd(_mm512_unpacklo_ps(a[2 * j], a[2 * j + 1]));
+    u[2 * j + 1] = _mm512_castps_pd(_mm512_unpackhi_ps(a[2 * j], a[2 * j + 1]));
+  }
+#pragma GCC unroll 2
+  for (int h = 0; h < 2; ++h) {
+    // Lanes 0-7 (from u[h], u[2 + h]) and 8-15 (u[4 + h], u[6 + h]) of values 2h, 2h+1, 2h+4, 2h+5.
+    const __m512 lo0 = _mm512_castpd_ps(_mm512_unpacklo_pd(u[h], u[2 + h]));
+    const __m512 hi0 = _mm512_castpd_ps(_mm512_unpackhi_pd(u[h], u[2 + h]));
+    const __m512 lo1 = _mm512_castpd_ps(_mm512_unpacklo_pd(u[4 + h], u[6 + h]));
+    const __m512 hi1 = _mm512_castpd_ps(_mm512_unpackhi_pd(u[4 + h], u[6 + h]));
+    _mm512_store_ps(out + (2 * h) * kB, _mm512_shuffle_f32x4(lo0, lo1, 0x88));
+    _mm512_store_ps(out + (2 * h + 4) * kB, _mm512_shuffle_f32x4(lo0, lo1, 0xdd));
+    _mm512_store_ps(out + (2 * h + 1) * kB, _mm512_shuffle_f32x4(hi0, hi1, 0x88));
+    _mm512_store_ps(out + (2 * h + 5) * kB, _mm512_shuffle_f32x4(hi0, hi1, 0xdd));
+  }
+}
+
+// Values 0-3 of 16 rows, likewise: four rows to a register (register m's block j holds lane 4 j + m),
+// then two rounds (8 shuffles).
+template <typename RowFn>
+RIGSOLVE_KERNEL_INLINE void Transpose16x4(RowFn row, float* __restrict out) {
+  __m512 b[4];
+#pragma GCC unroll 4
+  for (int m = 0; m < 4; ++m) {
+    b[m] = _mm512_zextps128_ps512(_mm_loadu_ps(row(m)));
+    b[m] = _mm512_insertf32x4(b[m], _mm_loadu_ps(row(4 + m)), 1);
+    b[m] = _mm512_insertf32x4(b[m], _mm_loadu_ps(row(8 + m)), 2);
+    b[m] = _mm512_insertf32x4(b[m], _mm_loadu_ps(row(12 + m)), 3);
+  }
+  const __m512d l0 = _mm512_castps_pd(_mm512_unpacklo_ps(b[0], b[1]));
+  const __m512d h0 = _mm512_castps_pd(_mm512_unpackhi_ps(b[0], b[1]));
+  const __m512d l1 = _mm512_castps_pd(_mm512_unpacklo_ps(b[2], b[3]));
+  const __m512d h1 = _mm512_castps_pd(_mm512_unpackhi_ps(b[2], b[3]));
+  _mm512_store_ps(out, _mm512_castpd_ps(_mm512_unpacklo_pd(l0, l1)));
+  _mm512_store_ps(out + kB, _mm512_castpd_ps(_mm512_unpackhi_pd(l0, l1)));
+  _mm512_store_ps(out + 2 * kB, _mm512_castpd_ps(_mm512_unpacklo_pd(h0, h1)));
+  _mm512_store_ps(out + 3 * kB, _mm512_castpd_ps(_mm512_unpackhi_pd(h0, h1)));
+}
+#endif
+
+// Where kSoAParts: the block's rigid parts, component-major, read straight from the palette
+// (StageRigid then copies none) ...
+template <typename T, int kMethod, int K>
+RIGSOLVE_KERNEL_INLINE void StageRigidParts(const T* __restrict pal, const Influences<K>* __restrict inf,
+                                            Block<T, K>* __restrict blk) {
+#if RIGSOLVE_KERNEL_VECTOR_BYTES == 64
+  if constexpr (kSoAParts<T>) {
+    for (int v0 = 0; v0 < kB; v0 += 16) {
+#pragma GCC unroll 8
+      for (int i = 0; i < K; ++i) {
+        const uint32_t* off = inf->off + v0 * K + i;
+        const auto row = [&](int l) { return pal + 2 * size_t(off[l * K]) + kQ; };
+        if constexpr (kMethod == kCor) {
+          Transpose16x4(row, blk->qs + (i * 8) * kB + v0);  // CoR uses the real parts only
+        } else {
+          Transpose16x8(row, blk->qs + (i * 8) * kB + v0);
+        }
+      }
+    }
+  }
+#else
+  (void)pal, (void)inf, (void)blk;
+#endif
+}
+
+// ... and the blended linear entries' 12 values, component-major.
+template <typename T, int K>
+RIGSOLVE_KERNEL_INLINE void TransposeLinear(Block<T, K>* __restrict blk) {
+#if RIGSOLVE_KERNEL_VECTOR_BYTES == 64
+  if constexpr (kSoAParts<T>) {
+    for (int v0 = 0; v0 < kB; v0 += 16) {
+      Transpose16x8([&](int l) { return blk->lin[v0 + l]; }, &blk->lins[0][v0]);
+      Transpose16x4([&](int l) { return blk->lin[v0 + l] + 8; }, &blk->lins[8][v0]);
+    }
+  }
+#else
+  (void)blk;
+#endif
 }
 
 template <typename T, int kMethod, int K, bool kIdentityS>
@@ -356,11 +481,18 @@ struct Qd {
   T x, y, z, w, dx, dy, dz, dw;
 };
 
+template <typename T>
+RIGSOLVE_KERNEL_INLINE bool Degenerate(const Qd<T>& q) {
+  return !(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w > T(1e-16));
+}
+
 // Lane v's pivot (first influence of largest weight: strict > keeps the first), then Σ ± w_i q_i with −
-// where q_i · q_pivot < 0 (unweighted real parts, as dqs.h), and, where the blend's real part is
-// (near) zero, the pivot's own parts, as dqs.h and cor.h do.
-template <typename T, int K>
+// where q_i · q_pivot < 0 (unweighted real parts, as dqs.h), and, with kFallback, where the blend's real
+// part is (near) zero (Degenerate), the pivot's own parts, as dqs.h and cor.h do. Without kFallback the
+// pivot's dual part and the selects drop out: the transform loop flags degenerate lanes instead.
+template <typename T, int K, bool kFallback>
 RIGSOLVE_KERNEL_INLINE Qd<T> AlignRigid(const Block<T, K>* __restrict blk, int v) {
+  constexpr int kPivotValues = kFallback ? 8 : 4;
   // Each staged value is read once, into q (the vectoriser groups one read per value cleanly).
   T q[K][8];
   T w[K];
@@ -368,18 +500,18 @@ RIGSOLVE_KERNEL_INLINE Qd<T> AlignRigid(const Block<T, K>* __restrict blk, int v
   for (int i = 0; i < K; ++i) {
     w[i] = blk->wv[i][v];
 #pragma GCC unroll 8
-    for (int c = 0; c < 8; ++c) q[i][c] = blk->qs[i][v][c];
+    for (int c = 0; c < 8; ++c) q[i][c] = blk->qs[PartIndex<T>(i, v, c)];
   }
   T wb = w[0];
   T p[8];
 #pragma GCC unroll 8
-  for (int c = 0; c < 8; ++c) p[c] = q[0][c];
+  for (int c = 0; c < kPivotValues; ++c) p[c] = q[0][c];
 #pragma GCC unroll 8
   for (int i = 1; i < K; ++i) {
     const bool better = w[i] > wb;
     wb = better ? w[i] : wb;
 #pragma GCC unroll 8
-    for (int c = 0; c < 8; ++c) p[c] = better ? q[i][c] : p[c];
+    for (int c = 0; c < kPivotValues; ++c) p[c] = better ? q[i][c] : p[c];
   }
   T a[8] = {T(0), T(0), T(0), T(0), T(0), T(0), T(0), T(0)};
 #pragma GCC unroll 8
@@ -389,10 +521,12 @@ RIGSOLVE_KERNEL_INLINE Qd<T> AlignRigid(const Block<T, K>* __restrict blk, int v
 #pragma GCC unroll 8
     for (int c = 0; c < 8; ++c) a[c] += sw * q[i][c];
   }
-  const T n2 = a[0] * a[0] + a[1] * a[1] + a[2] * a[2] + a[3] * a[3];
-  const bool ok = n2 > T(1e-16);
-  return {ok ? a[0] : p[0], ok ? a[1] : p[1], ok ? a[2] : p[2], ok ? a[3] : p[3],
-          ok ? a[4] : p[4], ok ? a[5] : p[5], ok ? a[6] : p[6], ok ? a[7] : p[7]};
+  const Qd<T> blend = {a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7]};
+  if constexpr (!kFallback) {
+    return blend;
+  } else {
+    return Degenerate(blend) ? Qd<T>{p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7]} : blend;
+  }
 }
 
 // An affine map per lane: A row-major, b.
@@ -412,9 +546,15 @@ RIGSOLVE_KERNEL_INLINE T ZeroPadding(const T* row, int first) {
   return z;
 }
 
-template <typename T>
-RIGSOLVE_KERNEL_INLINE Affine<T> FromLinearEntry(const T* m) {
-  return {m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10], m[3] + ZeroPadding(m, 12), m[7], m[11]};
+template <typename T, typename B>
+RIGSOLVE_KERNEL_INLINE Affine<T> LinearEntry(const B* __restrict blk, int v) {
+  if constexpr (kSoAParts<T>) {
+    const auto& m = blk->lins;
+    return {m[0][v], m[1][v], m[2][v], m[4][v], m[5][v], m[6][v], m[8][v], m[9][v], m[10][v], m[3][v], m[7][v], m[11][v]};
+  } else {
+    const T* m = blk->lin[v];
+    return {m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10], m[3] + ZeroPadding(m, 12), m[7], m[11]};
+  }
 }
 
 // The nine products 2 q_a q_b / |q|² that R(q) is made of, as 12 multiplies (x, y, z scaled first)
@@ -490,16 +630,18 @@ RIGSOLVE_KERNEL_INLINE Affine<T> FromDqsEntry(const Qd<T>& e, const T* str, T s2
 
 // CoR: v' = R(q) S (v − p*) + M p*, i.e. A = R S, b = M p* − A p*.
 template <typename T, bool kIdentityS>
-RIGSOLVE_KERNEL_INLINE Affine<T> FromCorEntries(const Qd<T>& e, const T* str, T s22, const T* m, T cx, T cy,
-                                                T cz) {
+RIGSOLVE_KERNEL_INLINE Affine<T> FromCorEntries(const Qd<T>& e, const T* str, T s22, const Affine<T>& m, T cx,
+                                                T cy, T cz) {
   const T x = e.x, y = e.y, z = e.z, w = e.w;
   const T inv = T(1) / (x * x + y * y + z * z + w * w);
   Affine<T> a;
   RotationTimesBlendedStretch<T, kIdentityS>(x, y, z, w, inv, str, s22, &a);
-  // The dual part is not used; 0 × it keeps its staging row free of gaps (see ZeroPadding).
-  const T mx = m[0] * cx + m[1] * cy + m[2] * cz + m[3] + ZeroPadding(m, 12) + T(0) * ((e.dx + e.dy) + (e.dz + e.dw));
-  const T my = m[4] * cx + m[5] * cy + m[6] * cz + m[7];
-  const T mz = m[8] * cx + m[9] * cy + m[10] * cz + m[11];
+  // The dual part is not used; in lane-major staging 0 × it keeps the rows free of gaps (see ZeroPadding).
+  T gap = T(0);
+  if constexpr (!kSoAParts<T>) gap = T(0) * ((e.dx + e.dy) + (e.dz + e.dw));
+  const T mx = m.a00 * cx + m.a01 * cy + m.a02 * cz + (m.b0 + gap);
+  const T my = m.a10 * cx + m.a11 * cy + m.a12 * cz + m.b1;
+  const T mz = m.a20 * cx + m.a21 * cy + m.a22 * cz + m.b2;
   a.b0 = mx - (a.a00 * cx + a.a01 * cy + a.a02 * cz);
   a.b1 = my - (a.a10 * cx + a.a11 * cy + a.a12 * cz);
   a.b2 = mz - (a.a20 * cx + a.a21 * cy + a.a22 * cz);
@@ -566,22 +708,34 @@ RIGSOLVE_KERNEL_INLINE void Apply(const Affine<T>& a, B* __restrict blk, int v) 
 template <typename T, int kMethod, bool kNormals, int K, bool kIdentityS>
 __attribute__((noinline)) void TransformBlock(Block<T, K>* __restrict blk) {
   if constexpr (kMethod == kLbs) {
-    for (int v = 0; v < kB; ++v) Apply<T, kNormals>(FromLinearEntry(blk->lin[v]), blk, v);
+    for (int v = 0; v < kB; ++v) Apply<T, kNormals>(LinearEntry<T>(blk, v), blk, v);
   } else {
     // Two passes: the maps, then their application. One pass holds more values than there are vector
     // registers (K x 8 staged parts, the stretch, positions, normals) and spills.
-    for (int v = 0; v < kB; ++v) {
-      const Qd<T> qd = AlignRigid(blk, v);
+    const auto map = [blk](int v, const Qd<T>& qd) RIGSOLVE_KERNEL_INLINE_LAMBDA {
       Affine<T> a;
       if constexpr (kMethod == kDqs) {
         a = FromDqsEntry<T, kIdentityS>(qd, blk->str[v], blk->s22[v]);
       } else if constexpr (kMethod == kCor) {
-        a = FromCorEntries<T, kIdentityS>(qd, blk->str[v], blk->s22[v], blk->lin[v], blk->cx[v], blk->cy[v],
-                                          blk->cz[v]);
+        a = FromCorEntries<T, kIdentityS>(qd, blk->str[v], blk->s22[v], LinearEntry<T>(blk, v), blk->cx[v],
+                                          blk->cy[v], blk->cz[v]);
       } else {
-        a = Mix(FromLinearEntry(blk->lin[v]), FromDqsEntry<T, kIdentityS>(qd, blk->str[v], blk->s22[v]), blk->al[v]);
+        a = Mix(LinearEntry<T>(blk, v), FromDqsEntry<T, kIdentityS>(qd, blk->str[v], blk->s22[v]), blk->al[v]);
       }
       StoreAffine(a, blk, v);
+    };
+    // Lanes whose blend degenerates (weights of opposite-signed, cancelling motions) are rare: the
+    // vectorised loop only flags them, and a second look redoes those lanes with the pivot's parts.
+    int degenerate = 0;
+    for (int v = 0; v < kB; ++v) {
+      const Qd<T> qd = AlignRigid<T, K, false>(blk, v);
+      degenerate |= Degenerate(qd);
+      map(v, qd);
+    }
+    if (degenerate) {
+      for (int v = 0; v < kB; ++v) {
+        if (Degenerate(AlignRigid<T, K, false>(blk, v))) map(v, AlignRigid<T, K, true>(blk, v));
+      }
     }
     for (int v = 0; v < kB; ++v) Apply<T, kNormals>(LoadAffine(blk, v), blk, v);
   }
@@ -649,7 +803,11 @@ void SkinRange(const KernelArgs<T>& args) {
       if constexpr (kMethod != kDqs) BlendLinear<T, K>(args.linear, &inf, v, blk.lin[v]);
       if constexpr (kMethod != kLbs) StageRigid<T, K, kIdentityS>(args.rigid, &inf, &blk, v);
     }
-    if constexpr (kMethod != kLbs) StageRigidWeights<T, kMethod, K, kIdentityS>(nj, &inf, &blk);
+    if constexpr (kMethod != kLbs) {
+      StageRigidParts<T, kMethod, K>(args.rigid, &inf, &blk);
+      StageRigidWeights<T, kMethod, K, kIdentityS>(nj, &inf, &blk);  // may reset lin rows (CoR)
+    }
+    if constexpr (kMethod != kDqs) TransposeLinear(&blk);
     // 3. Transform, vectorised across the block's vertices.
     TransformBlock<T, kMethod, kNormals, (kMethod == kLbs ? 1 : K), kIdentityS>(&blk);
     // 4. Store.

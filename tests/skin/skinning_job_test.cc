@@ -118,6 +118,17 @@ void ZeroSomeWeightRows(Mesh* m) {
   }
 }
 
+// Scales the weights of every 17th vertex by 1e-9: the blended real part's squared norm (~1e-18) falls
+// below the guard, so DQS, CoR and blend take the pivot's parts (the kernels' degenerate-lane redo).
+void ShrinkSomeWeightRows(Mesh* m) {
+  for (int v = 3; v < m->num_vertices; v += 17) {
+    for (int i = 0; i < m->k; ++i) {
+      m->weights[v * Mesh::kStride + i] *= 1e-9f;
+      m->packed_weights[v * m->k + i] *= 1e-9f;
+    }
+  }
+}
+
 // The reference: the per-vertex templates in double.
 struct Reference {
   std::vector<Vector3d> positions, normals;
@@ -271,6 +282,7 @@ void ExpectKernelMatchesTemplates(bool rigid) {
   for (int k = 1; k <= kMaxJobInfluences; ++k) {
     Mesh mesh = RandomMesh(rng, num_vertices, k, num_joints);
     ZeroSomeWeightRows(&mesh);
+    ShrinkSomeWeightRows(&mesh);
     for (SkinningMethod method : kAllMethods) {
       const Reference ref = ReferenceSkin(method, skinning, mesh);
       for (Layout layout : {Layout::kPacked, Layout::kInterleaved, Layout::kPlanar}) {
