@@ -603,7 +603,9 @@ void SolveDqsVertex(Fit& fit, int v, bool smooth) {
   bool ok = DqsLm(fit, v, set, alpha, rho, ws, &w, &iterations, &capped, &cost);
   // The DQS error is not convex in the weights: LM from the LBS answer can settle above the given
   // weights' error. A second start from `initial` (its joints added to the set); the lower end wins.
-  if (fit.p->initial != nullptr) {
+  // In the DQS pass only: a smoothing sweep starts from the current answer, which already beat
+  // `initial` there (repeating the start every sweep was a second LM solve per vertex and sweep).
+  if (fit.p->initial != nullptr && !smooth) {
     std::vector<int> set2 = set;
     VectorXd w2 = VectorXd::Zero(static_cast<Eigen::Index>(set.size()));
     double total = 0;

@@ -38,8 +38,9 @@
 // - DQS, per vertex: non-linear in the weights. Levenberg–Marquardt from the LBS answer, on the LBS
 //   support plus the candidates, with the analytic Jacobian of DqsVertexTransform; each step's linear
 //   model is minimised over the simplex exactly by the same active-set solver (so iterates stay
-//   feasible, and weights can leave or reach zero). More than k non-zero: the k largest kept, then LM
-//   again on them.
+//   feasible, and weights can leave or reach zero). With `initial` given, a second LM start from its
+//   row (the error is not convex; the lower end wins) — in this pass only, not in smoothing sweeps,
+//   which start from the current answer. More than k non-zero: the k largest kept, then LM again on them.
 // - Smoothness (λ > 0 with triangles): block Gauss–Seidel, one vertex at a time with its neighbours
 //   fixed (the vertex's problem gains λ d_v |w − w̄_v|², w̄_v the mean of its d_v neighbours). Vertices
 //   are greedily coloured (in index order) so that no two neighbours share a colour; a sweep updates the
