@@ -10,8 +10,8 @@
 //   2. blend: per vertex, the k palette entries (16 values each) weighted and summed into one entry;
 //      the loop over the 16 values is one 512-bit FMA per influence (AVX-512), two 256-bit (AVX2) or
 //      four 128-bit (baseline); DQS / CoR / blend stage each influence's dual quaternion instead;
-//      on the AVX-512 float path the blended rows and the dual quaternions are then transposed to
-//      component-major form by hand-written shuffles (Transpose16x8 / Transpose16x4);
+//      on the AVX-512 and AVX2 float paths the blended rows and the dual quaternions are then transposed to
+//      component-major form by hand-written shuffles (TransposeRows8 / TransposeRows4);
 //   3. transform: over the block's vertices in SoA form, entry -> affine map A|b -> position and normal;
 //      the compiler vectorises this loop across vertices (where the rows are still lane-major, reading
 //      them transposes them with its own permutes);
@@ -31,7 +31,7 @@
 
 #include "skinning_kernels.h"
 
-#if RIGSOLVE_KERNEL_VECTOR_BYTES == 64
+#if RIGSOLVE_KERNEL_VECTOR_BYTES >= 32
 // Always-inline intrinsics only: no out-of-line code to merge across units. GCC 12's unmasked forms
 // start from _mm512_undefined_ps(), which -Wmaybe-uninitialized reports where they are inlined.
 #if defined(__GNUC__) && !defined(__clang__)
@@ -99,10 +99,10 @@ RIGSOLVE_KERNEL_INLINE T Rsqrt(T x) {
 
 // Where the transform loop reads a block's per-lane rows from: lane-major (qs[i][v][0..7]: each
 // influence's rigid parts, copied per vertex; lin[v][0..15]), which the vectoriser transposes as it
-// reads them, or, on the AVX-512 float path, component-major (qs[i][c][0..kB-1] straight from the
-// palette; lins[c][0..kB-1] from lin), transposed by the hand-written shuffles of Transpose16x8/x4.
+// reads them, or, on the AVX-512 and AVX2 float paths, component-major (qs[i][c][0..kB-1] straight from the
+// palette; lins[c][0..kB-1] from lin), transposed by the hand-written shuffles of TransposeRows8 / TransposeRows4.
 template <typename T>
-constexpr bool kSoAParts = RIGSOLVE_KERNEL_VECTOR_BYTES == 64 && std::is_same<T, float>::value;
+constexpr bool kSoAParts = RIGSOLVE_KERNEL_VECTOR_BYTES >= 32 && std::is_same<T, float>::value;
 
 template <typename T>
 constexpr int PartIndex(int i, int v, int c) {
@@ -310,7 +310,7 @@ RIGSOLVE_KERNEL_INLINE void SetIdentityRigid(Block<T, K>* blk, int v) {
 }
 
 // Rigid blend as dqs.h / cor.h do it, in two steps. Here, per vertex (StageRigid): each influence's
-// real and dual parts (qs: unweighted, not yet sign-aligned; on the AVX-512 float path StageRigidParts
+// real and dual parts (qs: unweighted, not yet sign-aligned; on the AVX-512 / AVX2 float paths StageRigidParts
 // reads them across the block instead, CoR's real parts only) and, unless the palette's stretches are
 // all I, the stretch blend Σ w_i S_i; then across the block (StageRigidWeights) each influence's weight
 // (wv) and, for an identity-stretch palette, the stretch's scale Σ w_i (in s22, summed in the same
@@ -397,6 +397,39 @@ RIGSOLVE_KERNEL_INLINE void Transpose16x4(RowFn row, float* __restrict out) {
   _mm512_store_ps(out + 2 * kB, _mm512_castpd_ps(_mm512_unpacklo_pd(h0, h1)));
   _mm512_store_ps(out + 3 * kB, _mm512_castpd_ps(_mm512_unpackhi_pd(h0, h1)));
 }
+
+constexpr int kTransposeLanes = 16;
+template <typename RowFn>
+RIGSOLVE_KERNEL_INLINE void TransposeRows8(RowFn row, float* __restrict out) { Transpose16x8(row, out); }
+template <typename RowFn>
+RIGSOLVE_KERNEL_INLINE void TransposeRows4(RowFn row, float* __restrict out) { Transpose16x4(row, out); }
+#elif RIGSOLVE_KERNEL_VECTOR_BYTES == 32
+// AVX2: 8 lanes. Values 0-3 (lo) and 4-7 (hi) of lanes l and l + 4 go to one ymm register each
+// (a load and an insert from memory: the loads do the 128-bit stage), then a 4 x 4 transpose within
+// each 128-bit half (8 in-lane shuffles) leaves lanes 0-3 | 4-7 of each value in order: 16 shuffles
+// for 8 x 8 values, where a transpose in registers takes 24.
+RIGSOLVE_KERNEL_INLINE void Transpose4x4Halves(__m256 a0, __m256 a1, __m256 a2, __m256 a3, float* __restrict out) {
+  const __m256 t0 = _mm256_unpacklo_ps(a0, a1), t1 = _mm256_unpackhi_ps(a0, a1);
+  const __m256 t2 = _mm256_unpacklo_ps(a2, a3), t3 = _mm256_unpackhi_ps(a2, a3);
+  _mm256_store_ps(out, _mm256_shuffle_ps(t0, t2, 0x44));
+  _mm256_store_ps(out + kB, _mm256_shuffle_ps(t0, t2, 0xee));
+  _mm256_store_ps(out + 2 * kB, _mm256_shuffle_ps(t1, t3, 0x44));
+  _mm256_store_ps(out + 3 * kB, _mm256_shuffle_ps(t1, t3, 0xee));
+}
+template <typename RowFn>
+RIGSOLVE_KERNEL_INLINE __m256 TwoRows(RowFn row, int l, int first) {
+  return _mm256_insertf128_ps(_mm256_castps128_ps256(_mm_loadu_ps(row(l) + first)), _mm_loadu_ps(row(l + 4) + first), 1);
+}
+constexpr int kTransposeLanes = 8;
+template <typename RowFn>
+RIGSOLVE_KERNEL_INLINE void TransposeRows8(RowFn row, float* __restrict out) {
+  Transpose4x4Halves(TwoRows(row, 0, 0), TwoRows(row, 1, 0), TwoRows(row, 2, 0), TwoRows(row, 3, 0), out);
+  Transpose4x4Halves(TwoRows(row, 0, 4), TwoRows(row, 1, 4), TwoRows(row, 2, 4), TwoRows(row, 3, 4), out + 4 * kB);
+}
+template <typename RowFn>
+RIGSOLVE_KERNEL_INLINE void TransposeRows4(RowFn row, float* __restrict out) {
+  Transpose4x4Halves(TwoRows(row, 0, 0), TwoRows(row, 1, 0), TwoRows(row, 2, 0), TwoRows(row, 3, 0), out);
+}
 #endif
 
 // Where kSoAParts: the block's rigid parts, component-major, read straight from the palette
@@ -404,17 +437,17 @@ RIGSOLVE_KERNEL_INLINE void Transpose16x4(RowFn row, float* __restrict out) {
 template <typename T, int kMethod, int K>
 RIGSOLVE_KERNEL_INLINE void StageRigidParts(const T* __restrict pal, const Influences<K>* __restrict inf,
                                             Block<T, K>* __restrict blk) {
-#if RIGSOLVE_KERNEL_VECTOR_BYTES == 64
+#if RIGSOLVE_KERNEL_VECTOR_BYTES >= 32
   if constexpr (kSoAParts<T>) {
-    for (int v0 = 0; v0 < kB; v0 += 16) {
+    for (int v0 = 0; v0 < kB; v0 += kTransposeLanes) {
 #pragma GCC unroll 8
       for (int i = 0; i < K; ++i) {
         const uint32_t* off = inf->off + v0 * K + i;
         const auto row = [&](int l) { return pal + 2 * size_t(off[l * K]) + kQ; };
         if constexpr (kMethod == kCor) {
-          Transpose16x4(row, blk->qs + (i * 8) * kB + v0);  // CoR uses the real parts only
+          TransposeRows4(row, blk->qs + (i * 8) * kB + v0);  // CoR uses the real parts only
         } else {
-          Transpose16x8(row, blk->qs + (i * 8) * kB + v0);
+          TransposeRows8(row, blk->qs + (i * 8) * kB + v0);
         }
       }
     }
@@ -427,11 +460,11 @@ RIGSOLVE_KERNEL_INLINE void StageRigidParts(const T* __restrict pal, const Influ
 // ... and the blended linear entries' 12 values, component-major.
 template <typename T, int K>
 RIGSOLVE_KERNEL_INLINE void TransposeLinear(Block<T, K>* __restrict blk) {
-#if RIGSOLVE_KERNEL_VECTOR_BYTES == 64
+#if RIGSOLVE_KERNEL_VECTOR_BYTES >= 32
   if constexpr (kSoAParts<T>) {
-    for (int v0 = 0; v0 < kB; v0 += 16) {
-      Transpose16x8([&](int l) { return blk->lin[v0 + l]; }, &blk->lins[0][v0]);
-      Transpose16x4([&](int l) { return blk->lin[v0 + l] + 8; }, &blk->lins[8][v0]);
+    for (int v0 = 0; v0 < kB; v0 += kTransposeLanes) {
+      TransposeRows8([&](int l) { return blk->lin[v0 + l]; }, &blk->lins[0][v0]);
+      TransposeRows4([&](int l) { return blk->lin[v0 + l] + 8; }, &blk->lins[8][v0]);
     }
   }
 #else

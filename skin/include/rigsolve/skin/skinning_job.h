@@ -68,7 +68,7 @@
 //
 // Speed. Kernels process blocks of 32 vertices: per vertex the k palette entries are blended with
 // whole-vector FMAs, then the block is transformed in structure-of-arrays loops the compiler vectorises
-// across vertices (on AVX-512 with float, the dual quaternions and blended rows reach those loops
+// across vertices (on AVX-512 and AVX2 with float, the dual quaternions and blended rows reach those loops
 // through hand-written transposes). The library is built for baseline x86-64 and dispatches at run time to AVX2+FMA or
 // AVX-512 code where the CPU has it (no -march=native needed). Packed (V x 3) and planar streams have
 // vectorised load/store paths; other strides take a scalar gather, and packed V x k indices and weights
