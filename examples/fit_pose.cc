@@ -44,7 +44,11 @@ int main(int argc, char** argv) {
     std::vector<Affine3<double>> model(skeleton.num_joints()), skinning(skeleton.num_joints());
     LocalToModel<double>(skeleton, pose.local, model);
     SkinningMatrices<double>(skeleton, model, skinning);
-    SkinMeshInput in{SkinningMethod::kDqs, skinning, &mesh->rest, nullptr, &mesh->weights};
+    SkinMeshInput in;
+    in.method = SkinningMethod::kDqs;
+    in.skinning = skinning;
+    in.rest = &mesh->rest;
+    in.weights = &mesh->weights;
     Points3d posed, normals;
     if (Status s = SkinMesh(in, &posed, &normals); !s.ok()) { std::fprintf(stderr, "%s\n", s.message().c_str()); return 1; }
     for (Eigen::Index v = 0; v < posed.rows(); ++v) posed.row(v) += Eigen::RowVector3d(gauss(rng), gauss(rng), gauss(rng));

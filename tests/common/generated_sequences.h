@@ -59,6 +59,7 @@
 #include <utility>
 #include <vector>
 
+#include "common/deform_frames.h"
 #include "common/test_rigs.h"
 #include "rigsolve/skin/skin_mesh.h"
 #include "rigsolve/skin/skin_weights.h"
@@ -385,17 +386,7 @@ GeneratedSequence Finish(Layout layout, const SequenceParams& p, std::mt19937& r
 // frames = the skinning of rest by weights under `method`, frame by frame (double precision).
 inline void DeformSequence(GeneratedSequence* g, SkinningMethod method) {
   g->params.method = method;
-  g->frames.clear();
-  for (const std::vector<Affine3<double>>& m : g->skinning) {
-    SkinMeshInput in;
-    in.method = method;
-    in.skinning = m;
-    in.rest = &g->rest;
-    in.weights = &g->weights;
-    Points3d out, normals;
-    if (!SkinMesh(in, &out, &normals).ok()) std::abort();
-    g->frames.push_back(std::move(out));
-  }
+  g->frames = DeformFrames(g->rest, g->weights, g->skinning, method);
 }
 
 // The tube (see the top). p.bones >= 1.

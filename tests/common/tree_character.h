@@ -7,6 +7,7 @@
 #include <cstdlib>
 #include <random>
 
+#include "common/deform_frames.h"
 #include "common/test_rigs.h"
 #include "rigsolve/skin/skin_mesh.h"
 #include "rigsolve/skin/skin_weights.h"
@@ -77,15 +78,7 @@ inline TreeCharacter MakeTreeCharacter(int num_joints, int num_vertices, unsigne
 // `rest` skinned by `pose` with `method` (the reference loop, double precision); dies on a bad fixture.
 inline Points3d SkinPosed(const Skeleton& s, const Points3d& rest, const SkinWeights& w, const Pose& pose,
                           SkinningMethod method) {
-  const std::vector<Affine3<double>> skinning = SkinningFor(s, pose);
-  SkinMeshInput in;
-  in.method = method;
-  in.skinning = skinning;
-  in.rest = &rest;
-  in.weights = &w;
-  Points3d out, normals;
-  if (!SkinMesh(in, &out, &normals).ok()) std::abort();
-  return out;
+  return SkinFrame(rest, w, SkinningFor(s, pose), method);
 }
 
 }  // namespace rigsolve::testing

@@ -9,6 +9,7 @@
 #include <random>
 #include <vector>
 
+#include "common/deform_frames.h"
 #include "common/test_rigs.h"
 #include "rigsolve/skin/skin_mesh.h"
 #include "rigsolve/skin/skin_weights.h"
@@ -57,17 +58,7 @@ inline std::vector<Affine3<double>> RandomPoseSkinning(const Skeleton& s, double
 
 // Frames of `scene.rest` under `scene.weights` with `method`.
 inline void DeformScene(FitScene* scene, SkinningMethod method) {
-  scene->frames.clear();
-  for (const std::vector<Affine3<double>>& m : scene->skinning) {
-    SkinMeshInput in;
-    in.method = method;
-    in.skinning = m;
-    in.rest = &scene->rest;
-    in.weights = &scene->weights;
-    Points3d out, normals;
-    if (!SkinMesh(in, &out, &normals).ok()) std::abort();
-    scene->frames.push_back(out);
-  }
+  scene->frames = DeformFrames(scene->rest, scene->weights, scene->skinning, method);
 }
 
 // `vertices` around the joints of a `joints`-joint random tree, each with 1 .. max_influences weights

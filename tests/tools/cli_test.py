@@ -28,6 +28,9 @@ import struct
 import subprocess
 import sys
 
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "io"))
+import gltf_reference  # noqa: E402  (the spec-only glTF reader beside the io tests)
+
 TIMEOUT_S = 300
 
 
@@ -111,34 +114,13 @@ def glb_header_ok(path):
 
 
 def glb_positions(path):
-    """World-space POSITION rows of every mesh primitive of a .glb (float32 accessors, node transforms
-    ignored: rigsolve writes posed meshes as root nodes without transforms), or raises ValueError."""
-    data = read_bytes(path)
-    _magic, _version, length = struct.unpack_from("<4sII", data)
-    offset, doc, binary = 12, None, b""
-    while offset + 8 <= min(length, len(data)):
-        chunk_len, chunk_type = struct.unpack_from("<II", data, offset)
-        body = data[offset + 8: offset + 8 + chunk_len]
-        if chunk_type == 0x4E4F534A:
-            doc = json.loads(body.decode("utf-8"))
-        elif chunk_type == 0x004E4942:
-            binary = body
-        offset += 8 + chunk_len
-    if doc is None:
-        raise ValueError(f"{path}: no JSON chunk")
+    """World-space POSITION rows of every mesh primitive of a .glb (node transforms ignored: rigsolve
+    writes posed meshes as root nodes without transforms), read with the reference loader."""
+    g = gltf_reference.load(path)
     rows = []
-    for mesh in doc.get("meshes", []):
+    for mesh in g.get("meshes"):
         for prim in mesh.get("primitives", []):
-            acc = doc["accessors"][prim["attributes"]["POSITION"]]
-            if acc.get("componentType") != 5126 or acc.get("type") != "VEC3":
-                raise ValueError(f"{path}: POSITION is not float VEC3")
-            view = doc["bufferViews"][acc["bufferView"]]
-            if view.get("buffer", 0) != 0:
-                raise ValueError(f"{path}: POSITION is not in the GLB buffer")
-            stride = view.get("byteStride", 12)
-            base = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
-            for i in range(acc["count"]):
-                rows.append(struct.unpack_from("<3f", binary, base + i * stride))
+            rows.extend(tuple(r) for r in gltf_reference.read_accessor(g, prim["attributes"]["POSITION"]))
     return rows
 
 

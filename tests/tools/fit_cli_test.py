@@ -17,9 +17,11 @@ import json
 import math
 import os
 import shutil
-import struct
 import subprocess
 import sys
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "io"))
+import gltf_reference  # noqa: E402  (the spec-only glTF reader beside the io tests)
 
 FPS = 10.0
 FRAMES = 8
@@ -45,12 +47,8 @@ def rmse(a, b):
 
 
 def glb_attributes(path):
-    """The attribute names of every mesh primitive in a .glb's JSON chunk (io's reader drops COLOR_0)."""
-    with open(path, "rb") as f:
-        data = f.read()
-    length, kind = struct.unpack_from("<II", data, 12)
-    assert kind == 0x4E4F534A, "the first chunk is not JSON"
-    doc = json.loads(data[20:20 + length])
+    """The attribute names of every mesh primitive of a .glb (io's reader drops COLOR_0)."""
+    doc = gltf_reference.load(path).doc
     return {name for m in doc.get("meshes", []) for p in m["primitives"] for name in p["attributes"]}
 
 
