@@ -706,13 +706,28 @@ RIGSOLVE_KERNEL_INLINE auto LoadAffine(const B* __restrict blk, int v) {
 
 // Applies A|b to lane v's position, and A's cofactor to its normal (renormalised, sign-corrected where
 // det A < 0; the input normal where the cofactor image vanishes), as vertex_transform.h's ApplyNormal.
-template <typename T, bool kNormals, typename B>
+// kScaledRotation: A = s R (R a rotation, s a scalar: DQS and CoR on an identity-stretch palette), whose
+// cofactor s² R, sign-corrected by sign(det A) = sign(s), maps n to the direction of A n itself: the
+// normal is A n renormalised, the same direction up to rounding for a third of the arithmetic. The
+// cofactor image's squared norm is s⁴ |n|² = |A n|⁴ / |n|², which keeps the cofactor form's threshold.
+template <typename T, bool kNormals, bool kScaledRotation = false, typename B>
 RIGSOLVE_KERNEL_INLINE void Apply(const Affine<T>& a, B* __restrict blk, int v) {
   const T x = blk->px[v], y = blk->py[v], z = blk->pz[v];
   blk->ox[v] = a.a00 * x + a.a01 * y + a.a02 * z + a.b0;
   blk->oy[v] = a.a10 * x + a.a11 * y + a.a12 * z + a.b1;
   blk->oz[v] = a.a20 * x + a.a21 * y + a.a22 * z + a.b2;
-  if constexpr (kNormals) {
+  if constexpr (kNormals && kScaledRotation) {
+    const T inx = blk->nx[v], iny = blk->ny[v], inz = blk->nz[v];
+    const T mx = a.a00 * inx + a.a01 * iny + a.a02 * inz;
+    const T my = a.a10 * inx + a.a11 * iny + a.a12 * inz;
+    const T mz = a.a20 * inx + a.a21 * iny + a.a22 * inz;
+    const T n2 = mx * mx + my * my + mz * mz;
+    const bool ok = n2 * n2 > T(1e-30) * (inx * inx + iny * iny + inz * inz);
+    const T s = Rsqrt(ok ? n2 : T(1));
+    blk->onx[v] = ok ? mx * s : inx;
+    blk->ony[v] = ok ? my * s : iny;
+    blk->onz[v] = ok ? mz * s : inz;
+  } else if constexpr (kNormals) {
     // Columns c0, c1, c2 of A; cofactor columns c1×c2, c2×c0, c0×c1.
     const T k00 = a.a11 * a.a22 - a.a21 * a.a12, k10 = a.a21 * a.a02 - a.a01 * a.a22,
             k20 = a.a01 * a.a12 - a.a11 * a.a02;
@@ -770,7 +785,7 @@ __attribute__((noinline)) void TransformBlock(Block<T, K>* __restrict blk) {
         if (Degenerate(AlignRigid<T, K, false>(blk, v))) map(v, AlignRigid<T, K, true>(blk, v));
       }
     }
-    for (int v = 0; v < kB; ++v) Apply<T, kNormals>(LoadAffine(blk, v), blk, v);
+    for (int v = 0; v < kB; ++v) Apply<T, kNormals, kIdentityS && kMethod != kBlend>(LoadAffine(blk, v), blk, v);
   }
 }
 

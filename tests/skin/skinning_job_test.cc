@@ -358,8 +358,10 @@ TEST(SkinningJobResult, PaletteDetectsIdentityStretch) {
 
 // The identity-stretch fast path gives the values the full stretch blend gives. Two palettes with the same
 // rigid joints, the second with one extra scaled joint that no vertex uses (so it takes the full path):
-// equal results (== : up to the sign of zero) on every path, also with weights that do not sum to one
-// (the blended stretch is then (Σ w_i) I) and with all-zero weights.
+// equal positions (== : up to the sign of zero) on every path, also with weights that do not sum to one
+// (the blended stretch is then (Σ w_i) I) and with all-zero weights; equal normals for LBS and blend,
+// and for DQS / CoR (A n renormalised on the fast path, A's cofactor on the full one) within 4 float ulp
+// of 1 (the same direction up to rounding, the sign included where Σ w_i < 0).
 TEST(SkinningJobResult, IdentityStretchFastPathEqualsFullBlend) {
   IsaGuard guard;
   std::mt19937 rng(5);
@@ -389,8 +391,13 @@ TEST(SkinningJobResult, IdentityStretchFastPathEqualsFullBlend) {
         for (int v = 0; v < mesh.num_vertices; ++v) {
           EXPECT_EQ(Read(a.opos, v), Read(b.opos, v)) << SkinningMethodName(method) << " k=" << k << " v=" << v
                                                       << " " << internal::SkinningIsaName(isa);
-          EXPECT_EQ(Read(a.onrm, v), Read(b.onrm, v)) << SkinningMethodName(method) << " k=" << k << " v=" << v
-                                                      << " " << internal::SkinningIsaName(isa);
+          if (method == SkinningMethod::kDqs || method == SkinningMethod::kCor) {
+            EXPECT_LE((Read(a.onrm, v) - Read(b.onrm, v)).cwiseAbs().maxCoeff(), 4.8e-7)
+                << SkinningMethodName(method) << " k=" << k << " v=" << v << " " << internal::SkinningIsaName(isa);
+          } else {
+            EXPECT_EQ(Read(a.onrm, v), Read(b.onrm, v)) << SkinningMethodName(method) << " k=" << k << " v=" << v
+                                                        << " " << internal::SkinningIsaName(isa);
+          }
         }
       }
     }

@@ -160,7 +160,9 @@ class SkinningPalette {
   // scaled or sheared, the common case. A stretch within kIdentityStretchUlps × ε of the identity (largest
   // entry of |S − I|, ε = T's machine epsilon; the split's rounding leaves rigid matrices a few ulp off)
   // is stored as exactly I. The kernels then skip the stretch blend: with S_j = I for every joint,
-  // S_blend = (Σ w_i) I, so A = (Σ w_i) R(q) — the same values the full blend gives.
+  // S_blend = (Σ w_i) I, so A = (Σ w_i) R(q), and positions are the values the full blend gives. Normals
+  // (DQS, CoR) are then A n renormalised rather than A's cofactor applied to n: the same direction (the
+  // cofactor of s R is s² R, sign-corrected by sign(s)), equal to the full blend's up to rounding.
   static constexpr int kIdentityStretchUlps = 8;
   bool identity_stretch() const { return has_rigid() && identity_stretch_; }
 
