@@ -398,7 +398,8 @@ template Status ValidateJointIndices<double>(const SkinningJob<double>&);
 
 // ---- Threads -------------------------------------------------------------------------------------------
 
-ThreadPool::ThreadPool(int num_threads) {
+ThreadPool::ThreadPool(int num_threads, std::chrono::microseconds spin)
+    : spin_(std::max(spin, std::chrono::microseconds(0))) {
   const int workers = std::max(num_threads, 1) - 1;
   workers_.reserve(workers);
   for (int i = 0; i < workers; ++i) workers_.emplace_back([this] { WorkerLoop(); });
@@ -413,13 +414,44 @@ ThreadPool::~ThreadPool() {
   for (std::thread& t : workers_) t.join();
 }
 
+namespace {
+inline void CpuRelax() {
+#if defined(__x86_64__) || defined(__i386__)
+  __builtin_ia32_pause();
+#else
+  std::this_thread::yield();
+#endif
+}
+}  // namespace
+
+template <typename Done>
+bool ThreadPool::SpinUntil(Done done) const {
+  if (spin_.count() == 0) return done();
+  const auto deadline = std::chrono::steady_clock::now() + spin_;
+  for (;;) {
+    for (int i = 0; i < 64; ++i) {
+      if (done()) return true;
+      CpuRelax();
+    }
+    if (std::chrono::steady_clock::now() >= deadline) return done();
+  }
+}
+
 void ThreadPool::WorkerLoop() {
   unsigned seen = 0;
   for (;;) {
+    const auto called = [&] {
+      return stop_.load(std::memory_order_acquire) || generation_.load(std::memory_order_acquire) != seen;
+    };
     unsigned gen;
-    {
+    if (!SpinUntil(called)) {
       std::unique_lock<std::mutex> lock(mutex_);
-      wake_.wait(lock, [&] { return stop_ || generation_ != seen; });
+      ++sleepers_;
+      wake_.wait(lock, called);
+      --sleepers_;
+    }
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
       if (stop_) return;
       seen = gen = generation_;
     }
@@ -434,7 +466,7 @@ void ThreadPool::WorkerLoop() {
       }
       (*task)(i);
       std::lock_guard<std::mutex> lock(mutex_);
-      if (--remaining_ == 0) done_.notify_all();
+      if (--remaining_ == 0 && caller_sleeps_) done_.notify_all();
     }
   }
 }
@@ -446,6 +478,7 @@ void ThreadPool::ParallelFor(int num_tasks, TaskRef task) {
     return;
   }
   std::lock_guard<std::mutex> call(call_mutex_);
+  bool wake;
   {
     std::lock_guard<std::mutex> lock(mutex_);
     task_ = &task;
@@ -453,8 +486,9 @@ void ThreadPool::ParallelFor(int num_tasks, TaskRef task) {
     next_ = 0;
     remaining_ = num_tasks;
     ++generation_;
+    wake = sleepers_ > 0;
   }
-  wake_.notify_all();
+  if (wake) wake_.notify_all();  // spinning workers see generation_ change by themselves
   for (;;) {  // the caller works too
     int i;
     {
@@ -466,8 +500,14 @@ void ThreadPool::ParallelFor(int num_tasks, TaskRef task) {
     std::lock_guard<std::mutex> lock(mutex_);
     --remaining_;
   }
-  std::unique_lock<std::mutex> lock(mutex_);
-  done_.wait(lock, [&] { return remaining_ == 0; });
+  const auto finished = [&] { return remaining_.load(std::memory_order_acquire) == 0; };
+  if (!SpinUntil(finished)) {
+    std::unique_lock<std::mutex> lock(mutex_);
+    caller_sleeps_ = true;
+    done_.wait(lock, finished);
+    caller_sleeps_ = false;
+  }
+  std::lock_guard<std::mutex> lock(mutex_);
   task_ = nullptr;
 }
 

@@ -4,8 +4,11 @@
 // rejections, in-place runs, RunParallel's bitwise equality, and the influence-count partition.
 #include <gtest/gtest.h>
 
+#include <atomic>
+#include <chrono>
 #include <cstring>
 #include <random>
+#include <thread>
 #include <vector>
 
 #include "common/test_rigs.h"
@@ -553,6 +556,20 @@ TEST(SkinningJobResult, ThreadPoolRunsEveryTaskOnce) {
     std::vector<std::atomic<int>> hits(1 + round % 13);
     pool.ParallelFor(static_cast<int>(hits.size()), [&](int i) { hits[i].fetch_add(1); });
     for (auto& h : hits) ASSERT_EQ(h.load(), 1);
+  }
+  // Calls back to back (workers still spinning), after pauses past the spin (workers asleep), and with
+  // no spin at all; tasks of uneven length, so that the caller waits for workers on some calls.
+  for (std::chrono::microseconds spin : {std::chrono::microseconds(0), std::chrono::microseconds(200)}) {
+    ThreadPool p(3, spin);
+    for (int round = 0; round < 120; ++round) {
+      if (round % 3 == 2) std::this_thread::sleep_for(std::chrono::microseconds(400));
+      std::vector<std::atomic<int>> hits(1 + round % 7);
+      p.ParallelFor(static_cast<int>(hits.size()), [&](int i) {
+        if (i == round % 4) std::this_thread::sleep_for(std::chrono::microseconds(50));
+        hits[i].fetch_add(1);
+      });
+      for (auto& h : hits) ASSERT_EQ(h.load(), 1) << "spin " << spin.count() << " us, round " << round;
+    }
   }
   ThreadPool one(1);
   int sum = 0;

@@ -78,6 +78,8 @@
 // docs/benchmarks.md.
 #pragma once
 
+#include <atomic>
+#include <chrono>
 #include <condition_variable>
 #include <cstddef>
 #include <cstdint>
@@ -268,10 +270,15 @@ class ParallelRunner {
 
 // A fixed set of std::thread workers created once; ParallelFor runs tasks on them and on the calling
 // thread. ParallelFor allocates nothing; concurrent ParallelFor calls on one pool run one after the other.
+// After a call, workers (and the caller waiting for them) spin for up to `spin` (pause instructions, the
+// clock read every 64) before sleeping on a condition variable: back-to-back calls (many meshes a frame,
+// one solver iteration after another) then start without a wake-up, which costs tens of microseconds
+// on a virtual machine; an idle pool sleeps. A sleeping worker is woken with one notify per call.
 class ThreadPool final : public ParallelRunner {
  public:
-  // num_threads >= 1 threads in all: the caller plus num_threads - 1 workers.
-  explicit ThreadPool(int num_threads);
+  static constexpr std::chrono::microseconds kDefaultSpin{50};
+  // num_threads >= 1 threads in all: the caller plus num_threads - 1 workers; spin >= 0 (0: sleep at once).
+  explicit ThreadPool(int num_threads, std::chrono::microseconds spin = kDefaultSpin);
   ~ThreadPool() override;
   ThreadPool(const ThreadPool&) = delete;
   ThreadPool& operator=(const ThreadPool&) = delete;
@@ -282,16 +289,23 @@ class ThreadPool final : public ParallelRunner {
  private:
   void WorkerLoop();
 
+  // Spins up to spin_ until done() holds; returns whether it did.
+  template <typename Done>
+  bool SpinUntil(Done done) const;
+
   std::vector<std::thread> workers_;
+  std::chrono::microseconds spin_;
   std::mutex call_mutex_;  // one ParallelFor at a time
   std::mutex mutex_;
   std::condition_variable wake_, done_;
   const TaskRef* task_ = nullptr;
   int num_tasks_ = 0;
-  int next_ = 0;           // next task index to hand out (under mutex_)
-  int remaining_ = 0;      // tasks not yet finished
-  unsigned generation_ = 0;
-  bool stop_ = false;
+  int next_ = 0;                        // next task index to hand out (under mutex_)
+  std::atomic<int> remaining_{0};       // tasks not yet finished (written under mutex_)
+  std::atomic<unsigned> generation_{0};  // one per call (written under mutex_, spun on without it)
+  int sleepers_ = 0;                    // workers waiting on wake_ (under mutex_)
+  bool caller_sleeps_ = false;          // the caller waits on done_ (under mutex_)
+  std::atomic<bool> stop_{false};
 };
 
 // Validates `job` once, then skins [begin, end) split into up to `num_threads` contiguous ranges on
