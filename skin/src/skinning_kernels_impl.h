@@ -708,8 +708,9 @@ RIGSOLVE_KERNEL_INLINE auto LoadAffine(const B* __restrict blk, int v) {
 // det A < 0; the input normal where the cofactor image vanishes), as vertex_transform.h's ApplyNormal.
 // kScaledRotation: A = s R (R a rotation, s a scalar: DQS and CoR on an identity-stretch palette), whose
 // cofactor s² R, sign-corrected by sign(det A) = sign(s), maps n to the direction of A n itself: the
-// normal is A n renormalised, the same direction up to rounding for a third of the arithmetic. The
-// cofactor image's squared norm is s⁴ |n|² = |A n|⁴ / |n|², which keeps the cofactor form's threshold.
+// normal is A n renormalised, the same direction up to rounding: 9 multiply-adds where the cofactor
+// takes 27 operations to build, 9 to apply and 3 more for det A. Its image's squared norm is
+// s⁴ |n|² = |A n|⁴ / |n|², which keeps the cofactor form's threshold.
 template <typename T, bool kNormals, bool kScaledRotation = false, typename B>
 RIGSOLVE_KERNEL_INLINE void Apply(const Affine<T>& a, B* __restrict blk, int v) {
   const T x = blk->px[v], y = blk->py[v], z = blk->pz[v];
@@ -773,7 +774,8 @@ __attribute__((noinline)) void TransformBlock(Block<T, K>* __restrict blk) {
       StoreAffine(a, blk, v);
     };
     // Lanes whose blend degenerates (weights of opposite-signed, cancelling motions) are rare: the
-    // vectorised loop only flags them, and a second look redoes those lanes with the pivot's parts.
+    // vectorised loop only flags them, and a block with one is mapped again with the fallback, which
+    // gives the other lanes the same blend bit for bit.
     int degenerate = 0;
     for (int v = 0; v < kB; ++v) {
       const Qd<T> qd = AlignRigid<T, K, false>(blk, v);
@@ -781,9 +783,7 @@ __attribute__((noinline)) void TransformBlock(Block<T, K>* __restrict blk) {
       map(v, qd);
     }
     if (degenerate) {
-      for (int v = 0; v < kB; ++v) {
-        if (Degenerate(AlignRigid<T, K, false>(blk, v))) map(v, AlignRigid<T, K, true>(blk, v));
-      }
+      for (int v = 0; v < kB; ++v) map(v, AlignRigid<T, K, true>(blk, v));
     }
     for (int v = 0; v < kB; ++v) Apply<T, kNormals, kIdentityS && kMethod != kBlend>(LoadAffine(blk, v), blk, v);
   }
