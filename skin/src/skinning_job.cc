@@ -520,7 +520,13 @@ Status RunParallel(const SkinningJob<T>& job, ParallelRunner* runner, int num_th
   const size_t n = job.end - job.begin;
   const size_t block = internal::kSkinningBlock;
   const size_t blocks = (n + block - 1) / block;
-  const size_t tasks = std::min<size_t>(static_cast<size_t>(num_threads), blocks);
+  // A few ranges per thread, taken by whichever thread is free, so that a thread that starts late or runs
+  // on a busy core hands its share to the others instead of holding the call (docs/benchmarks.md: two
+  // threads x one at 100k); kMinTaskBlocks keeps taking a range cheap against skinning it.
+  constexpr size_t kTasksPerThread = 4, kMinTaskBlocks = 64;
+  const size_t threads = static_cast<size_t>(num_threads);
+  const size_t tasks =
+      std::min({blocks, threads * kTasksPerThread, std::max(threads, blocks / kMinTaskBlocks)});
   if (runner == nullptr || tasks <= 1) {
     RunUnchecked(job);
     return Status::Ok();

@@ -9,6 +9,7 @@
 #include <cstring>
 #include <random>
 #include <thread>
+#include <tuple>
 #include <vector>
 
 #include "common/test_rigs.h"
@@ -547,6 +548,45 @@ TEST(SkinningJobResult, RunParallelIsBitwiseEqualToRun) {
   pjob.end = 999;
   ASSERT_TRUE(RunParallel(pjob, &pool, 3).ok());
   EXPECT_EQ(std::memcmp(single.out.data(), par.out.data(), single.out.size() * sizeof(double)), 0);
+}
+
+// A runner that runs the tasks serially, last first, and records how many it was given.
+class ReverseRunner final : public ParallelRunner {
+ public:
+  explicit ReverseRunner(int threads) : threads_(threads) {}
+  int num_threads() const override { return threads_; }
+  void ParallelFor(int num_tasks, TaskRef task) override {
+    calls.push_back(num_tasks);
+    for (int i = num_tasks - 1; i >= 0; --i) task(i);
+  }
+  std::vector<int> calls;
+
+ private:
+  int threads_;
+};
+
+TEST(SkinningJobResult, RunParallelSplitsIntoRangesThatRunInAnyOrder) {
+  std::mt19937 rng(8);
+  const std::vector<Affine3<double>> skinning = RandomSkinning(rng, 10);
+  SkinningPaletteF palette(10);
+  ASSERT_TRUE(palette.Update(skinning).ok());
+  // 20000 vertices: 625 blocks, enough for 4 ranges per thread of >= 64 blocks; 1001: 32 blocks, one
+  // range per thread; 40: two blocks, so never more than two ranges.
+  for (const auto& [vertices, threads, expected_tasks] :
+       {std::tuple{20000, 2, 8}, std::tuple{20000, 3, 9}, std::tuple{1001, 2, 2}, std::tuple{40, 5, 2}}) {
+    const Mesh mesh = RandomMesh(rng, vertices, 4, 10);
+    for (SkinningMethod method : kAllMethods) {
+      Buffers<float> single = MakeBuffers<float>(mesh, Layout::kPacked);
+      ASSERT_TRUE(MakeJob(method, palette, mesh, single, true).Run().ok());
+      Buffers<float> par = MakeBuffers<float>(mesh, Layout::kPacked);
+      ReverseRunner runner(threads);
+      ASSERT_TRUE(RunParallel(MakeJob(method, palette, mesh, par, true), &runner, threads).ok());
+      ASSERT_EQ(runner.calls.size(), 1u);
+      EXPECT_EQ(runner.calls[0], expected_tasks) << vertices << " vertices, " << threads << " threads";
+      EXPECT_EQ(std::memcmp(single.out.data(), par.out.data(), single.out.size() * sizeof(float)), 0)
+          << SkinningMethodName(method) << " " << vertices << " vertices, " << threads << " threads";
+    }
+  }
 }
 
 TEST(SkinningJobResult, ThreadPoolRunsEveryTaskOnce) {

@@ -308,9 +308,11 @@ class ThreadPool final : public ParallelRunner {
   std::atomic<bool> stop_{false};
 };
 
-// Validates `job` once, then skins [begin, end) split into up to `num_threads` contiguous ranges on
-// `runner` (inline on the calling thread when runner is null or num_threads <= 1). Bitwise identical to
-// job.Run(). Fails with job.Validate()'s status, or kInvalidArgument when num_threads < 1.
+// Validates `job` once, then skins [begin, end) on `runner` (inline on the calling thread when runner is
+// null or num_threads <= 1), split into contiguous ranges of whole 32-vertex blocks: up to 4 per thread,
+// none under 2048 vertices unless that leaves fewer ranges than threads. The runner hands them to whichever
+// thread is free, so a thread that starts late or runs on a busy core does not hold up the call. Bitwise
+// identical to job.Run(). Fails with job.Validate()'s status, or kInvalidArgument when num_threads < 1.
 template <typename T>
 Status RunParallel(const SkinningJob<T>& job, ParallelRunner* runner, int num_threads);
 
