@@ -285,11 +285,28 @@ RIGSOLVE_KERNEL_INLINE void LoadInfluences(const KernelArgs<T>& args, size_t fir
   }
 }
 
+// Lane v's K palette offsets, read two to a 64-bit load and split by a shift: the per-vertex blend
+// loops are bound by their loads (offsets, weight broadcasts, palette rows), and the split runs on
+// scalar ALU ports they leave idle.
+template <int K>
+RIGSOLVE_KERNEL_INLINE void LaneOffsets(const Influences<K>* __restrict inf, int v, size_t (&o)[K]) {
+  const uint32_t* off = inf->off + v * K;
+  for (int i = 0; i + 1 < K; i += 2) {
+    uint64_t pair;
+    std::memcpy(&pair, off + i, sizeof(pair));
+    const bool big_endian = __BYTE_ORDER__ == __ORDER_BIG_ENDIAN__;  // the first offset is the high half
+    o[i] = static_cast<uint32_t>(big_endian ? pair >> 32 : pair);
+    o[i + 1] = static_cast<uint32_t>(big_endian ? pair : pair >> 32);
+  }
+  if constexpr (K % 2 == 1) o[K - 1] = off[K - 1];
+}
+
 // Linear blend of lane v: out = Σ w_i lin[j_i] (16 values).
 template <typename T, int K>
 RIGSOLVE_KERNEL_INLINE void BlendLinear(const T* __restrict pal, const Influences<K>* __restrict inf, int v,
                                         T* __restrict out) {
-  const uint32_t* off = inf->off + v * K;
+  size_t off[K];
+  LaneOffsets(inf, v, off);
   const float* w = inf->w + v * K;
   Row<T, kL> acc = Row<T, kL>::Load(pal + off[0]).Scaled(T(w[0]));
   for (int i = 1; i < K; ++i) acc.AddScaled(T(w[i]), Row<T, kL>::Load(pal + off[i]));
@@ -327,7 +344,8 @@ RIGSOLVE_KERNEL_INLINE void SetIdentityRigid(Block<T, K>* blk, int v) {
 template <typename T, int K, bool kIdentityS>
 RIGSOLVE_KERNEL_INLINE void StageRigid(const T* __restrict pal, const Influences<K>* __restrict inf,
                                        Block<T, K>* __restrict blk, int v) {
-  const uint32_t* off = inf->off + v * K;
+  size_t off[K];
+  LaneOffsets(inf, v, off);
   if constexpr (!kIdentityS) {
     const float* w = inf->w + v * K;
     Row<T, 16> acc_s = Row<T, 16>::Zero();
