@@ -285,9 +285,9 @@ RIGSOLVE_KERNEL_INLINE void LoadInfluences(const KernelArgs<T>& args, size_t fir
   }
 }
 
-// Lane v's K palette offsets, read two to a 64-bit load and split by a shift: the per-vertex blend
-// loops are bound by their loads (offsets, weight broadcasts, palette rows), and the split runs on
-// scalar ALU ports they leave idle.
+// Lane v's K palette offsets, read two to a 64-bit load and split by a shift: loads (offsets, weight
+// broadcasts, palette rows) take a large share of the per-vertex blend loops (perf, docs/benchmarks.md),
+// and the split runs on scalar ALU ports they leave idle.
 template <int K>
 RIGSOLVE_KERNEL_INLINE void LaneOffsets(const Influences<K>* __restrict inf, int v, size_t (&o)[K]) {
   const uint32_t* off = inf->off + v * K;
