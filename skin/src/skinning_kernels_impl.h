@@ -287,26 +287,25 @@ RIGSOLVE_KERNEL_INLINE void LoadInfluences(const KernelArgs<T>& args, size_t fir
 
 // Lane v's K palette offsets, read two to a 64-bit load and split by a shift: loads (offsets, weight
 // broadcasts, palette rows) take a large share of the per-vertex blend loops (perf, docs/benchmarks.md),
-// and the split runs on scalar ALU ports they leave idle.
+// and the split runs on scalar ALU ports they leave idle. Read once per vertex in SkinRange's blend loop,
+// for both the linear and the stretch blend.
 template <int K>
 RIGSOLVE_KERNEL_INLINE void LaneOffsets(const Influences<K>* __restrict inf, int v, size_t (&o)[K]) {
+  constexpr bool big_endian = __BYTE_ORDER__ == __ORDER_BIG_ENDIAN__;  // the first offset is the high half
   const uint32_t* off = inf->off + v * K;
   for (int i = 0; i + 1 < K; i += 2) {
     uint64_t pair;
     std::memcpy(&pair, off + i, sizeof(pair));
-    const bool big_endian = __BYTE_ORDER__ == __ORDER_BIG_ENDIAN__;  // the first offset is the high half
     o[i] = static_cast<uint32_t>(big_endian ? pair >> 32 : pair);
     o[i + 1] = static_cast<uint32_t>(big_endian ? pair : pair >> 32);
   }
   if constexpr (K % 2 == 1) o[K - 1] = off[K - 1];
 }
 
-// Linear blend of lane v: out = Σ w_i lin[j_i] (16 values).
+// Linear blend of lane v (palette offsets off, from LaneOffsets): out = Σ w_i lin[j_i] (16 values).
 template <typename T, int K>
 RIGSOLVE_KERNEL_INLINE void BlendLinear(const T* __restrict pal, const Influences<K>* __restrict inf, int v,
-                                        T* __restrict out) {
-  size_t off[K];
-  LaneOffsets(inf, v, off);
+                                        const size_t (&off)[K], T* __restrict out) {
   const float* w = inf->w + v * K;
   Row<T, kL> acc = Row<T, kL>::Load(pal + off[0]).Scaled(T(w[0]));
   for (int i = 1; i < K; ++i) acc.AddScaled(T(w[i]), Row<T, kL>::Load(pal + off[i]));
@@ -343,9 +342,7 @@ RIGSOLVE_KERNEL_INLINE void SetIdentityRigid(Block<T, K>* blk, int v) {
 // (unspecified values).
 template <typename T, int K, bool kIdentityS>
 RIGSOLVE_KERNEL_INLINE void StageRigid(const T* __restrict pal, const Influences<K>* __restrict inf,
-                                       Block<T, K>* __restrict blk, int v) {
-  size_t off[K];
-  LaneOffsets(inf, v, off);
+                                       const size_t (&off)[K], Block<T, K>* __restrict blk, int v) {
   if constexpr (!kIdentityS) {
     const float* w = inf->w + v * K;
     Row<T, 16> acc_s = Row<T, 16>::Zero();
@@ -866,8 +863,10 @@ void SkinRange(const KernelArgs<T>& args) {
     // 2. Blend.
     LoadInfluences<T, K>(args, first, n, &inf);
     for (int v = 0; v < kB; ++v) {
-      if constexpr (kMethod != kDqs) BlendLinear<T, K>(args.linear, &inf, v, blk.lin[v]);
-      if constexpr (kMethod != kLbs) StageRigid<T, K, kIdentityS>(args.rigid, &inf, &blk, v);
+      size_t off[K];
+      LaneOffsets(&inf, v, off);
+      if constexpr (kMethod != kDqs) BlendLinear<T, K>(args.linear, &inf, v, off, blk.lin[v]);
+      if constexpr (kMethod != kLbs) StageRigid<T, K, kIdentityS>(args.rigid, &inf, off, &blk, v);
     }
     if constexpr (kMethod != kLbs) {
       StageRigidParts<T, kMethod, K>(args.rigid, &inf, &blk);
