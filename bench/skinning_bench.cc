@@ -15,10 +15,14 @@
 // paired: each iteration times the kernel and then its baselines (BM_Kernel), so that the load of a
 // shared machine, which drifts over seconds, cancels. A summary table of medians is printed at the end.
 //
-// Two palettes: `scaled` (16 of the 64 joints non-uniformly scaled, so that DQS / CoR / blend carry the
+// Four palettes: `scaled` (16 of the 64 joints non-uniformly scaled, so that DQS / CoR / blend carry the
 // stretch blend) and `rigid` (the same joints unscaled: every stretch is the identity and the kernels
-// skip the stretch blend). Rigid runs cover DQS, CoR and blend on one thread, their LBS and DQS
-// baselines on the same palette.
+// skip the stretch blend), each with posed rotations (every joint within 50° of a common rotation, as in
+// every frame of the sample glTF animations: SkinningPalette::direct_rigid_blend(), so that the float
+// kernels blend dual quaternions directly) and, as `scaled-randrot` / `rigid-randrot`, with rotations
+// drawn at random per joint (pairs more than 180° apart: the kernels align signs to each vertex's
+// pivot). Runs other than `scaled` cover DQS, CoR and blend on one thread, their LBS and DQS baselines
+// on the same palette.
 //
 //   skinning_bench --benchmark_repetitions=5 --benchmark_min_time=0.2
 //   RIGSOLVE_SKINNING_ISA=avx2 skinning_bench  # force a kernel path (baseline, avx2, avx512)
@@ -98,34 +102,47 @@ Mesh& GetMesh(size_t n) {
   return *m;
 }
 
-std::vector<Affine3<double>> Skinning(bool rigid) {
+// Palettes: bit 0 rigid (else 16 joints scaled), bit 1 random rotations (else posed).
+constexpr int kScaled = 0, kRigid = 1, kRandomRotations = 2;
+bool IsRigid(int palette) { return (palette & kRigid) != 0; }
+
+std::vector<Affine3<double>> Skinning(int palette) {
   std::mt19937 rng(7);
-  std::uniform_real_distribution<double> u(-1, 1), s(0.8, 1.2);
+  std::uniform_real_distribution<double> u(-1, 1), s(0.8, 1.2), angle(0, 50 * 3.14159265358979 / 180);
+  const Eigen::Quaterniond common(Eigen::AngleAxisd(0.6, Eigen::Vector3d(1, 2, 3).normalized()));
   std::vector<Affine3<double>> out(kJoints);
   for (int j = 0; j < kJoints; ++j) {
     Transform<double> t;
     t.translation = Eigen::Vector3d(u(rng), u(rng), u(rng));
-    t.rotation = Eigen::Quaterniond(1 + u(rng), u(rng), u(rng), u(rng)).normalized();
+    const Eigen::Quaterniond random = Eigen::Quaterniond(1 + u(rng), u(rng), u(rng), u(rng)).normalized();
+    const Eigen::Vector3d axis = Eigen::Vector3d(u(rng), u(rng), u(rng)).normalized();
+    const Eigen::Quaterniond posed = common * Eigen::Quaterniond(Eigen::AngleAxisd(angle(rng), axis));
+    t.rotation = (palette & kRandomRotations) ? random : posed;  // both drawn either way: the same motions
     if (j % 4 == 0) {
-      const Eigen::Vector3d scale(s(rng), s(rng), s(rng));  // drawn either way: the same motions
-      if (!rigid) t.scale = scale;
+      const Eigen::Vector3d scale(s(rng), s(rng), s(rng));
+      if (!IsRigid(palette)) t.scale = scale;
     }
     out[j] = t.ToAffine();
   }
   return out;
 }
 
-const SkinningPaletteF& Palette(bool rigid) {
-  auto make = [](bool r) {
+const SkinningPaletteF& Palette(int palette) {
+  auto make = [](int which) {
     SkinningPaletteF p(kJoints);
-    if (!p.Update(Skinning(r)).ok()) std::abort();
+    if (!p.Update(Skinning(which)).ok()) std::abort();
+    // The palettes are what their names say (direct_rigid_blend() decides the kernels' rigid blend).
+    if (p.direct_rigid_blend() != !(which & kRandomRotations) || p.identity_stretch() != IsRigid(which)) std::abort();
     return p;
   };
-  static const SkinningPaletteF scaled = make(false), unscaled = make(true);
-  return rigid ? unscaled : scaled;
+  static const SkinningPaletteF palettes[4] = {make(0), make(1), make(2), make(3)};
+  return palettes[palette];
 }
 
-const char* PaletteName(bool rigid) { return rigid ? "rigid" : "scaled"; }
+const char* PaletteName(int palette) {
+  static const char* names[4] = {"scaled", "rigid", "scaled-randrot", "rigid-randrot"};
+  return names[palette];
+}
 
 ThreadPool& Pool() {
   static ThreadPool pool(2);
@@ -145,8 +162,8 @@ double Median(const std::string& key) {
   return v[v.size() / 2];
 }
 
-std::string Key(const std::string& what, bool rigid, size_t n, bool normals, int threads) {
-  return what + "/" + PaletteName(rigid) + "/" + std::to_string(n) + (normals ? "/pos+nrm" : "/pos") + "/t" +
+std::string Key(const std::string& what, int palette, size_t n, bool normals, int threads) {
+  return what + "/" + PaletteName(palette) + "/" + std::to_string(n) + (normals ? "/pos+nrm" : "/pos") + "/t" +
          std::to_string(threads);
 }
 
@@ -207,12 +224,12 @@ void BM_TriadMainMemory(benchmark::State& state) {
   state.SetBytesProcessed(static_cast<int64_t>(state.iterations() * t.Bytes()));
 }
 
-SkinningJobF MakeJob(SkinningMethod method, bool rigid, Mesh& m, bool normals) {
+SkinningJobF MakeJob(SkinningMethod method, int palette, Mesh& m, bool normals) {
   const size_t n = m.n;
   SkinningJobF job;
   job.method = method;
   job.influences = kInfluences;
-  job.palette = &Palette(rigid);
+  job.palette = &Palette(palette);
   job.begin = 0;
   job.end = n;
   job.in_positions = Vec3Stream<const float>::Packed(m.pos.data(), n);
@@ -234,17 +251,18 @@ SkinningJobF MakeJob(SkinningMethod method, bool rigid, Mesh& m, bool normals) {
 // of the baseline's times over the kernel's: paired this way they survive the load that other builds
 // put on a shared machine, which drifts over seconds and skews separately run benchmarks.
 // items_per_second is the kernel's own rate (manual time).
-void BM_Kernel(benchmark::State& state, SkinningMethod method, bool rigid, size_t n, bool normals, int threads) {
+void BM_Kernel(benchmark::State& state, SkinningMethod method, int palette, size_t n, bool normals, int threads) {
   Mesh& m = GetMesh(n);
   Triad& triad = GetTriad(n * BytesPerVertex(normals));
   std::vector<float> pal(12 * kJoints);
-  const float* linear = Palette(rigid).linear_data();
+  const float* linear = Palette(palette).linear_data();
   for (int j = 0; j < kJoints; ++j) std::memcpy(&pal[12 * j], linear + 16 * j, 12 * sizeof(float));
-  const SkinningJobF job = MakeJob(method, rigid, m, normals);
-  const SkinningJobF lbs = MakeJob(SkinningMethod::kLbs, rigid, m, normals);
-  const SkinningJobF dqs = MakeJob(SkinningMethod::kDqs, rigid, m, normals);
-  // Rigid runs: the same kernel on the scaled palette (the full stretch blend).
-  const SkinningJobF scaled = MakeJob(method, false, m, normals);
+  const bool rigid = IsRigid(palette);
+  const SkinningJobF job = MakeJob(method, palette, m, normals);
+  const SkinningJobF lbs = MakeJob(SkinningMethod::kLbs, palette, m, normals);
+  const SkinningJobF dqs = MakeJob(SkinningMethod::kDqs, palette, m, normals);
+  // Rigid runs: the same kernel on the scaled palette of the same rotations (the full stretch blend).
+  const SkinningJobF scaled = MakeJob(method, palette & ~kRigid, m, normals);
   if (!job.Validate().ok()) {
     state.SkipWithError(job.Validate().ToString().c_str());
     return;
@@ -275,7 +293,7 @@ void BM_Kernel(benchmark::State& state, SkinningMethod method, bool rigid, size_
   const std::string name = SkinningMethodName(method);
   auto record = [&](const char* what, double value) {
     state.counters[what] = value;
-    Measured()[Key(name + ":" + what, rigid, n, normals, threads)].push_back(value);
+    Measured()[Key(name + ":" + what, palette, n, normals, threads)].push_back(value);
   };
   record("Mverts/s", vps * 1e-6);
   record("scalar_Mverts/s", iters * static_cast<double>(n) / t_scalar * 1e-6);
@@ -298,16 +316,18 @@ void Register() {
         for (SkinningMethod method : kMethods) {
           benchmark::RegisterBenchmark(
               (std::string(SkinningMethodName(method)) + suffix + "/threads:" + std::to_string(t)).c_str(),
-              BM_Kernel, method, false, n, normals, t)
+              BM_Kernel, method, kScaled, n, normals, t)
               ->UseManualTime();
         }
       }
-      for (SkinningMethod method : kMethods) {
-        if (method == SkinningMethod::kLbs) continue;  // LBS does not read the rigid entries
-        benchmark::RegisterBenchmark(
-            (std::string(SkinningMethodName(method)) + "/rigid" + suffix + "/threads:1").c_str(), BM_Kernel, method,
-            true, n, normals, 1)
-            ->UseManualTime();
+      for (int palette : {kRigid, kScaled | kRandomRotations, kRigid | kRandomRotations}) {
+        for (SkinningMethod method : kMethods) {
+          if (method == SkinningMethod::kLbs) continue;  // LBS does not read the rigid entries
+          benchmark::RegisterBenchmark(
+              (std::string(SkinningMethodName(method)) + "/" + PaletteName(palette) + suffix + "/threads:1").c_str(),
+              BM_Kernel, method, palette, n, normals, 1)
+              ->UseManualTime();
+        }
       }
     }
   }
@@ -327,15 +347,15 @@ void PrintSummary() {
               "| bound Mverts/s | of bound | x LBS | x DQS | x 1 thread | x scaled |\n");
   std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   for (bool normals : {true, false}) {
-    for (bool rigid : {false, true}) {
+    for (int palette = 0; palette < 4; ++palette) {
       for (SkinningMethod method : kMethods) {
         for (size_t n : kSizes) {
           for (int t : {1, 2}) {
             const std::string name = SkinningMethodName(method);
-            auto med = [&](const char* what) { return Median(Key(name + ":" + what, rigid, n, normals, t)); };
+            auto med = [&](const char* what) { return Median(Key(name + ":" + what, palette, n, normals, t)); };
             if (med("Mverts/s") == 0) continue;
             std::printf("| %s | %s | %s | %s | %d | %.0f | %.0f | %.2f | %.0f | %.2f | %s | %s | %s | %s |\n",
-                        name.c_str(), PaletteName(rigid), normals ? "pos+nrm" : "pos", Label(n).c_str(), t,
+                        name.c_str(), PaletteName(palette), normals ? "pos+nrm" : "pos", Label(n).c_str(), t,
                         med("Mverts/s"), med("scalar_Mverts/s"), med("x_scalar"), med("bound_Mverts/s"),
                         med("of_bound"), Cell(med("x_lbs")).c_str(), Cell(med("x_dqs")).c_str(),
                         Cell(med("x_1thread")).c_str(), Cell(med("x_scaled")).c_str());

@@ -58,6 +58,8 @@ SkinningPalette<T>& SkinningPalette<T>::operator=(const SkinningPalette& other) 
   ready_ = other.ready_;
   contents_ = other.contents_;
   identity_stretch_ = other.identity_stretch_;
+  one_hemisphere_ = other.one_hemisphere_;
+  symmetric_stretch_ = other.symmetric_stretch_;
   return *this;
 }
 
@@ -76,10 +78,14 @@ SkinningPalette<T>& SkinningPalette<T>::operator=(SkinningPalette&& other) noexc
   ready_ = other.ready_;
   contents_ = other.contents_;
   identity_stretch_ = other.identity_stretch_;
+  one_hemisphere_ = other.one_hemisphere_;
+  symmetric_stretch_ = other.symmetric_stretch_;
   other.linear_ = other.rigid_ = nullptr;
   other.num_joints_ = 0;
   other.ready_ = false;
   other.identity_stretch_ = false;
+  other.one_hemisphere_ = false;
+  other.symmetric_stretch_ = false;
   return *this;
 }
 
@@ -93,11 +99,46 @@ Status SkinningPalette<T>::Update(std::span<const Affine3<double>> skinning, Pal
   return UpdateImpl<double>(skinning, contents);
 }
 
+// Whether the stored rotations (real parts, signs already canonicalised against joint 0) are pairwise
+// at least kHemisphereMinDot apart from orthogonal: q_a · q_b >= kHemisphereMinDot for every pair, so
+// that a kernel's float dot product of any two (error below 1e-6) is positive and DQS's sign alignment
+// keeps every sign. Exact pairwise test up to kHemisphereExactJoints joints; beyond, the O(J) sufficient
+// test that every rotation lies within 44.9° (in S³) of their normalised mean, so that any two lie
+// within 89.8° of each other (dot >= 0.0028).
+template <typename T>
+bool SkinningPalette<T>::RotationsInOneHemisphere() const {
+  const auto real = [this](int j, int c) { return double(rigid_[size_t(j) * kRigidEntry + kRigidRealOffset + c]); };
+  const auto dot = [&](int a, int b) {
+    return real(a, 0) * real(b, 0) + real(a, 1) * real(b, 1) + real(a, 2) * real(b, 2) + real(a, 3) * real(b, 3);
+  };
+  if (num_joints_ <= kHemisphereExactJoints) {
+    for (int a = 0; a < num_joints_; ++a) {
+      for (int b = a + 1; b < num_joints_; ++b) {
+        if (!(dot(a, b) >= kHemisphereMinDot)) return false;
+      }
+    }
+    return true;
+  }
+  double mean[4] = {0, 0, 0, 0};
+  for (int j = 0; j < num_joints_; ++j) {
+    for (int c = 0; c < 4; ++c) mean[c] += real(j, c);
+  }
+  const double norm = std::sqrt(mean[0] * mean[0] + mean[1] * mean[1] + mean[2] * mean[2] + mean[3] * mean[3]);
+  if (!(norm > 0)) return false;
+  for (int j = 0; j < num_joints_; ++j) {
+    const double d = (real(j, 0) * mean[0] + real(j, 1) * mean[1] + real(j, 2) * mean[2] + real(j, 3) * mean[3]) / norm;
+    if (!(d >= 0.708)) return false;  // cos 44.9°
+  }
+  return true;
+}
+
 template <typename T>
 template <typename U>
 Status SkinningPalette<T>::UpdateImpl(std::span<const Affine3<U>> skinning, PaletteContents contents) {
   ready_ = false;
   identity_stretch_ = false;
+  one_hemisphere_ = false;
+  symmetric_stretch_ = false;
   if (static_cast<int>(skinning.size()) != num_joints_ || !storage_) {
     return InvalidArgument("SkinningPalette::Update: " + std::to_string(skinning.size()) +
                            " skinning matrices for a palette of " + std::to_string(num_joints_) + " joints");
@@ -106,7 +147,8 @@ Status SkinningPalette<T>::UpdateImpl(std::span<const Affine3<U>> skinning, Pale
   // identity: rounding in the polar split leaves rigid matrices a few ulp off it, which would otherwise
   // keep the kernels' fast path (every stretch the identity) from ever applying.
   const U identity_tolerance = U(kIdentityStretchUlps) * static_cast<U>(std::numeric_limits<T>::epsilon());
-  bool all_identity = true;
+  bool all_identity = true, all_symmetric = true;
+  Eigen::Matrix<U, 4, 1> first_real = Eigen::Matrix<U, 4, 1>::Zero();
   for (int j = 0; j < num_joints_; ++j) {
     const Affine3<U>& m = skinning[j];
     if (!m.matrix().allFinite()) {
@@ -116,25 +158,40 @@ Status SkinningPalette<T>::UpdateImpl(std::span<const Affine3<U>> skinning, Pale
     for (int r = 0; r < 3; ++r) {
       for (int c = 0; c < 4; ++c) lin[4 * r + c] = static_cast<T>(m.matrix()(r, c));
     }
+    for (int c = 12; c < kLinearEntry; ++c) lin[c] = T(0);  // the rotation, below, with kAll
     if (contents == PaletteContents::kAll) {
       const JointRigidStretch<U> split = SplitRigidStretch<U>(m);
       T* rig = rigid_ + static_cast<size_t>(j) * kRigidEntry;
-      const auto& qr = split.dq.real.coeffs();  // x y z w
-      const auto& qd = split.dq.dual.coeffs();
+      Eigen::Matrix<U, 4, 1> qr = split.dq.real.coeffs();  // x y z w
+      Eigen::Matrix<U, 4, 1> qd = split.dq.dual.coeffs();
+      // q and -q are the same motion, and every kernel result is even in each joint's sign (DQS aligns
+      // signs to a pivot, and the maps are quadratic in it); the sign that agrees with joint 0's makes
+      // one_hemisphere() hold wherever any choice of signs would.
+      if (j == 0) first_real = qr;
+      if (qr.dot(first_real) < U(0)) qr = -qr, qd = -qd;
       const bool identity =
           (split.stretch - Matrix3<U>::Identity()).cwiseAbs().maxCoeff() <= identity_tolerance;
       all_identity = all_identity && identity;
+      const Matrix3<U> stretch = identity ? Matrix3<U>::Identity() : split.stretch;
       for (int r = 0; r < 3; ++r) {
-        for (int c = 0; c < 3; ++c) {
-          rig[3 * r + c] = identity ? T(r == c ? 1 : 0) : static_cast<T>(split.stretch(r, c));
-        }
+        for (int c = 0; c < 3; ++c) rig[kRigidStretchOffset + 3 * r + c] = static_cast<T>(stretch(r, c));
       }
-      for (int c = 0; c < 4; ++c) rig[16 + c] = static_cast<T>(qr[c]);
-      for (int c = 0; c < 4; ++c) rig[20 + c] = static_cast<T>(qd[c]);
+      // S is symmetric up to the split's rounding unless A is singular (rigid_stretch.h: S = A there).
+      const U asymmetry = (stretch - stretch.transpose()).cwiseAbs().maxCoeff();
+      all_symmetric = all_symmetric && asymmetry <= U(kSymmetricStretchUlps) *
+                                                        std::numeric_limits<U>::epsilon() *
+                                                        stretch.cwiseAbs().maxCoeff();
+      const Matrix3<U> sym = (stretch + stretch.transpose()) * U(0.5);
+      const U upper[6] = {sym(0, 0), sym(0, 1), sym(0, 2), sym(1, 1), sym(1, 2), sym(2, 2)};
+      for (int c = 0; c < 6; ++c) rig[c] = static_cast<T>(upper[c]);
+      for (int c = 0; c < 4; ++c) rig[kRigidRealOffset + c] = lin[12 + c] = static_cast<T>(qr[c]);
+      for (int c = 0; c < 4; ++c) rig[kRigidRealOffset + 4 + c] = static_cast<T>(qd[c]);
     }
   }
   contents_ = contents;
   identity_stretch_ = contents == PaletteContents::kAll && all_identity;
+  one_hemisphere_ = contents == PaletteContents::kAll && RotationsInOneHemisphere();
+  symmetric_stretch_ = contents == PaletteContents::kAll && all_symmetric;
   ready_ = true;
   return Status::Ok();
 }
@@ -273,6 +330,7 @@ internal::KernelArgs<T> MakeArgs(const SkinningJob<T>& job) {
   a.rigid = job.palette->rigid_data();
   a.num_joints = static_cast<uint32_t>(job.palette->num_joints());
   a.identity_stretch = job.palette->identity_stretch();
+  a.direct_rigid_blend = job.palette->direct_rigid_blend();
   a.begin = job.begin;
   a.end = job.end;
   auto in = [](const Vec3Stream<const T>& s, const char** p, size_t* st, size_t* cs) {

@@ -23,9 +23,10 @@ namespace rigsolve::internal {
 template <typename T>
 struct KernelArgs {
   const T* linear = nullptr;  // (J + 1) x 16 palette entries (see SkinningPalette)
-  const T* rigid = nullptr;   // (J + 1) x 16, or null for LBS-only palettes
+  const T* rigid = nullptr;   // (J + 1) x 32, or null for LBS-only palettes
   uint32_t num_joints = 0;    // J: indices >= J read entry J (all zero)
   bool identity_stretch = false;  // every rigid entry's stretch is exactly I: skip the stretch blend
+  bool direct_rigid_blend = false;  // no sign to align: blend the dual quaternions directly (float)
   size_t begin = 0, end = 0;
   const char* pos = nullptr; size_t pos_s = 0, pos_c = 0;
   const char* nrm = nullptr; size_t nrm_s = 0, nrm_c = 0;

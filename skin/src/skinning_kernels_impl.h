@@ -9,10 +9,13 @@
 //      (Influences);
 //   2. blend: per vertex, the k palette entries (16 values each) weighted and summed into one entry;
 //      the loop over the 16 values is one 512-bit FMA per influence (AVX-512), two 256-bit (AVX2) or
-//      four 128-bit (baseline); DQS / CoR / blend stage each influence's dual quaternion instead;
+//      four 128-bit (baseline); DQS / CoR / blend either blend the rigid entries' first 16 values
+//      (stretch and dual quaternion) the same way (kDirect: the palette's direct_rigid_blend(), float only)
+//      or stage each influence's dual quaternion, to align its sign across the block;
 //      on the AVX-512 and AVX2 float paths the blended rows and the dual quaternions are then transposed to
 //      component-major form by hand-written shuffles (TransposeRows8 / TransposeRows4);
-//   3. transform: over the block's vertices in SoA form, entry -> affine map A|b -> position and normal;
+//   3. transform: over the block's vertices in SoA form, entry -> affine map A|b -> position and normal
+//      (aligning signs to each lane's pivot first, unless kDirect);
 //      the compiler vectorises this loop across vertices (where the rows are still lane-major, reading
 //      them transposes them with its own permutes);
 //   4. store: SoA results to the strided output streams.
@@ -59,9 +62,10 @@ namespace rigsolve::internal {
 namespace {
 
 constexpr int kB = 32;   // == kSkinningBlock (checked in skinning_job.cc)
-constexpr int kL = 16;   // linear palette entry: 3x4 row-major + 4 zeros
-constexpr int kR = 32;   // rigid palette entry: stretch 9 row-major + 7 zeros, real 4, dual 4, 8 zeros
-constexpr int kQ = 16;   // offset of the real part in a rigid entry
+constexpr int kL = 16;   // linear palette entry: 3x4 row-major + the rotation quaternion (zeros for LBS-only)
+constexpr int kR = 32;   // rigid palette entry: sym. stretch 6, 2 zeros, real 4, dual 4, stretch 9, 7 zeros
+constexpr int kQ = 8;    // offset of the real part in a rigid entry
+constexpr int kS = 16;   // offset of the stretch S (row-major) in a rigid entry
 
 enum Method { kLbs = 0, kDqs = 1, kCor = 2, kBlend = 3 };
 
@@ -112,9 +116,12 @@ constexpr int PartIndex(int i, int v, int c) {
 template <typename T, int K = 1>
 struct alignas(64) Block {
   T lin[kB][kL];   // blended linear entries (LBS, CoR, blend)
-  T str[kB][8];    // blended stretch s00 .. s21 (DQS, CoR, blend; unused with an identity-stretch palette)
+  T str[kB][8];    // blended stretch s00 .. s21 (DQS, CoR, blend; unused with an identity-stretch palette;
+                   // with kDirect the symmetric form s00 s01 s02 s11 s12 s22)
   T s22[kB];       // and its last value (identity-stretch palette: Σ w_i, the blend being (Σ w_i) I)
-  T qs[K * kB * 8];  // each influence's real and dual parts (unweighted, not sign-aligned; see PartIndex)
+  T qs[K * kB * 8];  // each influence's real and dual parts (unweighted, not sign-aligned; see PartIndex);
+                     // with kDirect, slot 0 holds the blended parts (TransposeBlendedParts)
+  T dq[kB][8];     // with kDirect, the blended real and dual parts, lane-major
   T wv[K][kB];     // each influence's weight (1 on a stand-in pivot where all weights are zero)
   T px[kB], py[kB], pz[kB];
   T nx[kB], ny[kB], nz[kB];
@@ -247,6 +254,26 @@ struct Row {
     for (int c = 0; c < kChunks; ++c) r.v[c] = w * v[c];
     return r;
   }
+  // Values [0, N/2) to lo and [N/2, N) to hi, from the registers (a round trip through memory, which
+  // GCC otherwise takes for a 16-float zmm, costs a store-forwarding stall per row).
+  RIGSOLVE_KERNEL_INLINE void StoreHalves(T* lo, T* hi) const {
+    if constexpr (kChunks >= 2) {
+      for (int c = 0; c < kChunks / 2; ++c) std::memcpy(lo + c * kLanes, &v[c], sizeof(V));
+      for (int c = 0; c < kChunks / 2; ++c) std::memcpy(hi + c * kLanes, &v[kChunks / 2 + c], sizeof(V));
+    } else {
+#if RIGSOLVE_KERNEL_VECTOR_BYTES == 64
+      static_assert(std::is_same<T, float>::value && N == 16, "one 512-bit chunk: 16 floats");
+      const __m512 x = reinterpret_cast<const __m512&>(v[0]);
+      _mm256_storeu_ps(lo, _mm512_castps512_ps256(x));
+      _mm256_storeu_ps(hi, _mm512_extractf32x8_ps(x, 1));
+#else
+      T all[N];
+      Store(all);
+      std::memcpy(lo, all, sizeof(T) * N / 2);
+      std::memcpy(hi, all + N / 2, sizeof(T) * N / 2);
+#endif
+    }
+  }
 };
 
 // A block's influences, vertex-major (slot v * K + i): each index clamped to the palette's zero entry
@@ -346,7 +373,7 @@ RIGSOLVE_KERNEL_INLINE void StageRigid(const T* __restrict pal, const Influences
   if constexpr (!kIdentityS) {
     const float* w = inf->w + v * K;
     Row<T, 16> acc_s = Row<T, 16>::Zero();
-    for (int i = 0; i < K; ++i) acc_s.AddScaled(T(w[i]), Row<T, 16>::Load(pal + 2 * size_t(off[i])));
+    for (int i = 0; i < K; ++i) acc_s.AddScaled(T(w[i]), Row<T, 16>::Load(pal + 2 * size_t(off[i]) + kS));
     T s[16];
     acc_s.Store(s);
     Row<T, 8>::Load(s).Store(blk->str[v]);
@@ -354,6 +381,45 @@ RIGSOLVE_KERNEL_INLINE void StageRigid(const T* __restrict pal, const Influences
   }
   if constexpr (!kSoAParts<T>) {
     for (int i = 0; i < K; ++i) Row<T, 8>::Load(pal + 2 * size_t(off[i]) + kQ).Store(blk->qs + PartIndex<T>(i, v, 0));
+  }
+}
+
+// With kDirect (SkinningPalette::direct_rigid_blend(): no sign to align), lane v's rigid blend in one pass:
+// Σ w_i times the first 16 values of each rigid entry, the symmetric stretch's 6 values and the real and
+// dual parts together (one 512-bit FMA per influence on AVX-512), with the weights as given; for an
+// identity-stretch palette the blended s00 is the scale Σ w_i (over valid joints, as the full blend's
+// diagonal gives). Degenerate blends (all weights zero, cancelling weights, padding) are redone per lane
+// after the transform's first pass (RigidFallback).
+template <typename T, int K, bool kIdentityS>
+RIGSOLVE_KERNEL_INLINE void BlendRigidDirect(const T* __restrict pal, const Influences<K>* __restrict inf,
+                                             const size_t (&off)[K], Block<T, K>* __restrict blk, int v) {
+  const float* w = inf->w + v * K;
+  Row<T, 16> acc = Row<T, 16>::Load(pal + 2 * off[0]).Scaled(T(w[0]));
+  for (int i = 1; i < K; ++i) acc.AddScaled(T(w[i]), Row<T, 16>::Load(pal + 2 * off[i]));
+  // The stretch half goes to str either way (unread with an identity stretch, whose scale is value 0).
+  acc.StoreHalves(blk->str[v], blk->dq[v]);
+  if constexpr (kIdentityS) blk->s22[v] = acc.v[0][0];
+}
+
+// CoR with kDirect: the linear rows carry the rotation (BlendLinear blends it), so of the rigid entry only
+// the symmetric stretch is blended (one 256-bit FMA per influence on AVX-512), ...
+template <typename T, int K>
+RIGSOLVE_KERNEL_INLINE void BlendStretchDirect(const T* __restrict pal, const Influences<K>* __restrict inf,
+                                               const size_t (&off)[K], Block<T, K>* __restrict blk, int v) {
+  const float* w = inf->w + v * K;
+  Row<T, 8> acc = Row<T, 8>::Load(pal + 2 * off[0]).Scaled(T(w[0]));
+  for (int i = 1; i < K; ++i) acc.AddScaled(T(w[i]), Row<T, 8>::Load(pal + 2 * off[i]));
+  acc.Store(blk->str[v]);
+}
+
+// ... and with an identity stretch, none: its scale Σ w_i comes from the weights, summed across the block
+// in the order of the full blend's diagonal (0 + w_0 + w_1 ...).
+template <typename T, int K>
+RIGSOLVE_KERNEL_INLINE void ScaleFromWeights(const Influences<K>* __restrict inf, Block<T, K>* __restrict blk) {
+  for (int v = 0; v < kB; ++v) {
+    T sum = T(0);
+    for (int i = 0; i < K; ++i) sum += T(inf->w[v * K + i]);
+    blk->s22[v] = sum;
   }
 }
 
@@ -487,6 +553,25 @@ RIGSOLVE_KERNEL_INLINE void TransposeLinear(Block<T, K>* __restrict blk) {
 #endif
 }
 
+// ... and, with kDirect, the blended real and dual parts (dq) into qs's slot 0, component-major (CoR: the
+// real parts only, which the linear rows carry in their last 4 values).
+template <typename T, int kMethod, int K>
+RIGSOLVE_KERNEL_INLINE void TransposeBlendedParts(Block<T, K>* __restrict blk) {
+#if RIGSOLVE_KERNEL_VECTOR_BYTES >= 32
+  if constexpr (kSoAParts<T>) {
+    for (int v0 = 0; v0 < kB; v0 += kTransposeLanes) {
+      if constexpr (kMethod == kCor) {
+        TransposeRows4([&](int l) { return blk->lin[v0 + l] + 12; }, blk->qs + v0);
+      } else {
+        TransposeRows8([&](int l) { return blk->dq[v0 + l]; }, blk->qs + v0);
+      }
+    }
+  }
+#else
+  (void)blk;
+#endif
+}
+
 template <typename T, int kMethod, int K, bool kIdentityS>
 RIGSOLVE_KERNEL_INLINE void StageRigidWeights(uint32_t nj, const Influences<K>* __restrict inf,
                                               Block<T, K>* __restrict blk) {
@@ -577,6 +662,74 @@ RIGSOLVE_KERNEL_INLINE Qd<T> AlignRigid(const Block<T, K>* __restrict blk, int v
   }
 }
 
+// With kDirect: lane v's blended parts, from qs's slot 0 (component-major) or dq (lane-major).
+template <typename T, int kMethod, int K>
+RIGSOLVE_KERNEL_INLINE Qd<T> BlendedParts(const Block<T, K>* __restrict blk, int v) {
+  if constexpr (kSoAParts<T> && kMethod == kCor) {  // CoR uses the real part only (TransposeBlendedParts)
+    const T* q = blk->qs;
+    return {q[v], q[kB + v], q[2 * kB + v], q[3 * kB + v], T(0), T(0), T(0), T(0)};
+  } else if constexpr (kSoAParts<T>) {
+    const T* q = blk->qs;
+    return {q[v], q[kB + v], q[2 * kB + v], q[3 * kB + v], q[4 * kB + v], q[5 * kB + v], q[6 * kB + v], q[7 * kB + v]};
+  } else if constexpr (kMethod == kCor) {  // the linear row's last 4 values (see TransposeBlendedParts)
+    const T* q = blk->lin[v] + 12;
+    return {q[0], q[1], q[2], q[3], T(0), T(0), T(0), T(0)};
+  } else {
+    const T* q = blk->dq[v];
+    return {q[0], q[1], q[2], q[3], q[4], q[5], q[6], q[7]};
+  }
+}
+
+// With kDirect, a lane whose direct blend is degenerate, redone as StageRigidWeights and
+// AlignRigid<kFallback> do it: all weights zero -> the first valid influence with weight 1 (its rigid
+// motion times the zero stretch already blended), no valid influence -> the identity (stretch, and for
+// CoR the linear entry, reset here too), else the pivot-aligned blend and, where that is degenerate,
+// the pivot's own parts. Scalar: such lanes are rare (and padding lanes, at most one block per range).
+template <typename T, int kMethod, int K>
+Qd<T> RigidFallback(const T* __restrict pal, const Influences<K>* __restrict inf, uint32_t nj,
+                    Block<T, K>* __restrict blk, int v) {
+  T w[K];
+  uint32_t any = 0;
+  for (int i = 0; i < K; ++i) {
+    const float wf = inf->w[v * K + i];
+    uint32_t bits;
+    std::memcpy(&bits, &wf, sizeof(bits));
+    any |= bits & 0x7fffffffu;
+    w[i] = T(wf);
+  }
+  const uint32_t* off = inf->off + v * K;
+  if (any == 0) {
+    int first = 0;
+    while (first < K && !(off[first] < nj * kL)) ++first;
+    if (first == K) {
+      for (int c = 0; c < 8; ++c) blk->str[v][c] = T(0);
+      blk->str[v][0] = blk->str[v][3] = blk->str[v][5] = blk->s22[v] = T(1);  // I, symmetric form
+      if constexpr (kMethod == kCor) {
+        for (int c = 0; c < kL; ++c) blk->lin[v][c] = T(0);
+        blk->lin[v][0] = blk->lin[v][5] = blk->lin[v][10] = T(1);
+        if constexpr (kSoAParts<T>) {
+          for (int c = 0; c < 12; ++c) blk->lins[c][v] = blk->lin[v][c];
+        }
+      }
+      return {T(0), T(0), T(0), T(1), T(0), T(0), T(0), T(0)};
+    }
+    w[first] = T(1);
+  }
+  const T* q[K];
+  for (int i = 0; i < K; ++i) q[i] = pal + 2 * size_t(off[i]) + kQ;
+  int pivot = 0;
+  for (int i = 1; i < K; ++i) pivot = w[i] > w[pivot] ? i : pivot;
+  const T* p = q[pivot];
+  T a[8] = {T(0), T(0), T(0), T(0), T(0), T(0), T(0), T(0)};
+  for (int i = 0; i < K; ++i) {
+    const T d = p[0] * q[i][0] + p[1] * q[i][1] + p[2] * q[i][2] + p[3] * q[i][3];
+    const T sw = d < T(0) ? -w[i] : w[i];
+    for (int c = 0; c < 8; ++c) a[c] += sw * q[i][c];
+  }
+  const Qd<T> blend = {a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7]};
+  return Degenerate(blend) ? Qd<T>{p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7]} : blend;
+}
+
 // An affine map per lane: A row-major, b.
 template <typename T>
 struct Affine {
@@ -585,13 +738,12 @@ struct Affine {
 
 // The block's linear staging rows hold 16 values of which a method uses 12. GCC 12 vectorises reads of such rows with a scalar epilogue ("data access with gaps"), which
 // here would run a quarter to a half of each block in scalar code. Reading the unused values too, and
-// adding them where they cannot change anything (they are exact zeros: the palette's padding blended),
-// removes the gaps.
+// adding them times zero (finite values: blended palette entries), removes the gaps.
 template <typename T>
 RIGSOLVE_KERNEL_INLINE T ZeroPadding(const T* row, int first) {
   T z = T(0);
   for (int c = first; c < 16; ++c) z += row[c];
-  return z;
+  return T(0) * z;
 }
 
 template <typename T, typename B>
@@ -769,22 +921,34 @@ RIGSOLVE_KERNEL_INLINE void Apply(const Affine<T>& a, B* __restrict blk, int v) 
 // Step 3 for one block: blended entries -> affine map -> positions and normals, vectorised across the
 // block's lanes. Its own (not inlined) function, so that the loop keeps its constant trip count: inlined
 // into Skin(), GCC 12 lost it and added epilogue and scalar copies of the loop.
-template <typename T, int kMethod, bool kNormals, int K, bool kIdentityS>
-__attribute__((noinline)) void TransformBlock(Block<T, K>* __restrict blk) {
+template <typename T, int kMethod, bool kNormals, int K, bool kIdentityS, bool kDirect, int KI>
+__attribute__((noinline)) void TransformBlock(Block<T, K>* __restrict blk, const T* __restrict pal,
+                                              const Influences<KI>* __restrict inf, uint32_t nj) {
   if constexpr (kMethod == kLbs) {
+    (void)pal, (void)inf, (void)nj;
     for (int v = 0; v < kB; ++v) Apply<T, kNormals>(LinearEntry<T>(blk, v), blk, v);
   } else {
     // Two passes: the maps, then their application. One pass holds more values than there are vector
     // registers (K x 8 staged parts, the stretch, positions, normals) and spills.
     const auto map = [blk](int v, const Qd<T>& qd) RIGSOLVE_KERNEL_INLINE_LAMBDA {
+      // The blended stretch, row-major s00 .. s21 and s22 (kDirect: from its symmetric form).
+      const T* u = blk->str[v];
+      T s22 = blk->s22[v];
+      T sym[8];
+      const T* str = u;
+      if constexpr (kDirect && !kIdentityS) {
+        sym[0] = u[0], sym[1] = u[1], sym[2] = u[2], sym[3] = u[1], sym[4] = u[3], sym[5] = u[4];
+        sym[6] = u[2], sym[7] = u[4];
+        s22 = u[5] + (u[6] + u[7]);  // the row's two zeros, read so that the rows have no gaps (ZeroPadding)
+        str = sym;
+      }
       Affine<T> a;
       if constexpr (kMethod == kDqs) {
-        a = FromDqsEntry<T, kIdentityS>(qd, blk->str[v], blk->s22[v]);
+        a = FromDqsEntry<T, kIdentityS>(qd, str, s22);
       } else if constexpr (kMethod == kCor) {
-        a = FromCorEntries<T, kIdentityS>(qd, blk->str[v], blk->s22[v], LinearEntry<T>(blk, v), blk->cx[v],
-                                          blk->cy[v], blk->cz[v]);
+        a = FromCorEntries<T, kIdentityS>(qd, str, s22, LinearEntry<T>(blk, v), blk->cx[v], blk->cy[v], blk->cz[v]);
       } else {
-        a = Mix(LinearEntry<T>(blk, v), FromDqsEntry<T, kIdentityS>(qd, blk->str[v], blk->s22[v]), blk->al[v]);
+        a = Mix(LinearEntry<T>(blk, v), FromDqsEntry<T, kIdentityS>(qd, str, s22), blk->al[v]);
       }
       StoreAffine(a, blk, v);
     };
@@ -792,13 +956,27 @@ __attribute__((noinline)) void TransformBlock(Block<T, K>* __restrict blk) {
     // vectorised loop only flags them, and a block with one is mapped again with the fallback, which
     // gives the other lanes the same blend bit for bit.
     int degenerate = 0;
-    for (int v = 0; v < kB; ++v) {
-      const Qd<T> qd = AlignRigid<T, K, false>(blk, v);
-      degenerate |= Degenerate(qd);
-      map(v, qd);
-    }
-    if (degenerate) {
-      for (int v = 0; v < kB; ++v) map(v, AlignRigid<T, K, true>(blk, v));
+    if constexpr (kDirect) {
+      for (int v = 0; v < kB; ++v) {
+        const Qd<T> qd = BlendedParts<T, kMethod, K>(blk, v);
+        degenerate |= Degenerate(qd);
+        map(v, qd);
+      }
+      if (degenerate) {
+        for (int v = 0; v < kB; ++v) {
+          if (Degenerate(BlendedParts<T, kMethod, K>(blk, v))) map(v, RigidFallback<T, kMethod, K>(pal, inf, nj, blk, v));
+        }
+      }
+    } else {
+      (void)pal, (void)inf, (void)nj;
+      for (int v = 0; v < kB; ++v) {
+        const Qd<T> qd = AlignRigid<T, K, false>(blk, v);
+        degenerate |= Degenerate(qd);
+        map(v, qd);
+      }
+      if (degenerate) {
+        for (int v = 0; v < kB; ++v) map(v, AlignRigid<T, K, true>(blk, v));
+      }
     }
     for (int v = 0; v < kB; ++v) Apply<T, kNormals, kIdentityS && kMethod != kBlend>(LoadAffine(blk, v), blk, v);
   }
@@ -843,7 +1021,7 @@ RIGSOLVE_KERNEL_INLINE void Prefetch(const KernelArgs<T>& args, size_t v) {
   if constexpr (kNormals) PrefetchVec3(args.onrm, args.onrm_s, args.onrm_c, v, true);
 }
 
-template <typename T, int kMethod, bool kNormals, int K, bool kIdentityS>
+template <typename T, int kMethod, bool kNormals, int K, bool kIdentityS, bool kDirect>
 void SkinRange(const KernelArgs<T>& args) {
   Block<T, kMethod == kLbs ? 1 : K> blk;
   Influences<K> inf;
@@ -866,15 +1044,24 @@ void SkinRange(const KernelArgs<T>& args) {
       size_t off[K];
       LaneOffsets(&inf, v, off);
       if constexpr (kMethod != kDqs) BlendLinear<T, K>(args.linear, &inf, v, off, blk.lin[v]);
-      if constexpr (kMethod != kLbs) StageRigid<T, K, kIdentityS>(args.rigid, &inf, off, &blk, v);
+      if constexpr (kDirect && kMethod == kCor) {
+        if constexpr (!kIdentityS) BlendStretchDirect<T, K>(args.rigid, &inf, off, &blk, v);
+      } else if constexpr (kDirect) {
+        BlendRigidDirect<T, K, kIdentityS>(args.rigid, &inf, off, &blk, v);
+      } else if constexpr (kMethod != kLbs) {
+        StageRigid<T, K, kIdentityS>(args.rigid, &inf, off, &blk, v);
+      }
     }
-    if constexpr (kMethod != kLbs) {
+    if constexpr (kDirect) {
+      TransposeBlendedParts<T, kMethod, K>(&blk);
+      if constexpr (kMethod == kCor && kIdentityS) ScaleFromWeights<T, K>(&inf, &blk);
+    } else if constexpr (kMethod != kLbs) {
       StageRigidParts<T, kMethod, K>(args.rigid, &inf, &blk);
       StageRigidWeights<T, kMethod, K, kIdentityS>(nj, &inf, &blk);  // may reset lin rows (CoR)
     }
     if constexpr (kMethod != kDqs) TransposeLinear(&blk);
     // 3. Transform, vectorised across the block's vertices.
-    TransformBlock<T, kMethod, kNormals, (kMethod == kLbs ? 1 : K), kIdentityS>(&blk);
+    TransformBlock<T, kMethod, kNormals, (kMethod == kLbs ? 1 : K), kIdentityS, kDirect, K>(&blk, args.rigid, &inf, nj);
     // 4. Store.
     StoreVec3<T>(args.opos, args.opos_s, args.opos_c, first, n, blk.ox, blk.oy, blk.oz);
     if constexpr (kNormals) StoreVec3<T>(args.onrm, args.onrm_s, args.onrm_c, first, n, blk.onx, blk.ony, blk.onz);
@@ -883,15 +1070,27 @@ void SkinRange(const KernelArgs<T>& args) {
 
 // The kernel of a table entry: DQS, CoR and blend take the identity-stretch variant when the palette
 // allows it (one branch per call).
+// Float kernels also take the direct rigid blend where the palette allows it (direct_rigid_blend(): no
+// sign to align); double, the precise path rather than the fast one, keeps the aligned blend only.
 template <typename T, int kMethod, bool kNormals, int K>
 void Skin(const KernelArgs<T>& args) {
   if constexpr (kMethod != kLbs) {
+    if constexpr (std::is_same<T, float>::value) {
+      if (args.direct_rigid_blend) {
+        if (args.identity_stretch) {
+          SkinRange<T, kMethod, kNormals, K, true, true>(args);
+        } else {
+          SkinRange<T, kMethod, kNormals, K, false, true>(args);
+        }
+        return;
+      }
+    }
     if (args.identity_stretch) {
-      SkinRange<T, kMethod, kNormals, K, true>(args);
+      SkinRange<T, kMethod, kNormals, K, true, false>(args);
       return;
     }
   }
-  SkinRange<T, kMethod, kNormals, K, false>(args);
+  SkinRange<T, kMethod, kNormals, K, false, false>(args);
 }
 
 template <typename T, int kMethod, bool kNormals>

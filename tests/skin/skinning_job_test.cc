@@ -7,7 +7,9 @@
 #include <atomic>
 #include <chrono>
 #include <cstring>
+#include <limits>
 #include <random>
+#include <string>
 #include <thread>
 #include <tuple>
 #include <vector>
@@ -15,6 +17,7 @@
 #include "common/test_rigs.h"
 #include "rigsolve/skin/cor.h"
 #include "rigsolve/skin/dqs.h"
+#include "rigsolve/skin/rigid_stretch.h"
 #include "rigsolve/skin/skinning_job.h"
 #include "rigsolve/skin/vertex_transform.h"
 
@@ -269,18 +272,44 @@ std::vector<Affine3<double>> RandomRigidSkinning(std::mt19937& rng, int num_join
   return m;
 }
 
+// A rotation of at most max_degrees about a random axis.
+Eigen::Quaterniond RandomSmallRotation(std::mt19937& rng, double max_degrees) {
+  std::uniform_real_distribution<double> u(0, 1);
+  return Eigen::Quaterniond(Eigen::AngleAxisd(max_degrees * testing::kPi / 180 * u(rng),
+                                              testing::RandomVector(rng).normalized()));
+}
+
+// The same matrices with every rotation replaced by one within 50° of a common rotation (itself within
+// 40° of the identity): every two within 100° of each other, so that SkinningPalette::one_hemisphere()
+// holds. Each joint's linear part keeps its stretch (A = R S becomes R' S); a singular one becomes R'
+// times a flattening diag(1, 0.3, 1), so that every stretch is symmetric and the float kernels blend
+// directly (direct_rigid_blend()).
+std::vector<Affine3<double>> CoherentRotations(std::mt19937& rng, std::vector<Affine3<double>> m) {
+  const Eigen::Quaterniond base = RandomSmallRotation(rng, 40);
+  for (Affine3<double>& a : m) {
+    const JointRigidStretch<double> split = SplitRigidStretch<double>(a);
+    const Eigen::Matrix3d r = (base * RandomSmallRotation(rng, 50)).toRotationMatrix();
+    a.linear() = r * (split.stretch.determinant() > 1e-9 ? split.stretch : Eigen::Vector3d(1, 0.3, 1).asDiagonal().toDenseMatrix());
+  }
+  return m;
+}
+
 // rigid: every joint rigid, so DQS / CoR / blend skip the stretch blend (identity_stretch()); else
-// rigid, scaled and singular joints mixed, so that they carry it.
+// rigid, scaled and singular joints mixed, so that they carry it. coherent: rotations in one hemisphere
+// (one_hemisphere(): the float kernels' direct blend); else drawn uniformly (signs to align).
 template <typename T>
-void ExpectKernelMatchesTemplates(bool rigid) {
+void ExpectKernelMatchesTemplates(bool rigid, bool coherent = false) {
   IsaGuard guard;
   std::mt19937 rng(20240613);
   const int num_joints = 12;
-  const std::vector<Affine3<double>> skinning =
+  std::vector<Affine3<double>> skinning =
       rigid ? RandomRigidSkinning(rng, num_joints) : RandomSkinning(rng, num_joints);
+  if (coherent) skinning = CoherentRotations(rng, skinning);
   SkinningPalette<T> palette(num_joints);
   ASSERT_TRUE(palette.Update(skinning).ok());
   ASSERT_EQ(palette.identity_stretch(), rigid);
+  ASSERT_EQ(palette.one_hemisphere(), coherent);
+  ASSERT_EQ(palette.direct_rigid_blend(), coherent);
   // Eleven blocks of 32, the last partial: past the kernels' prefetch distance (4 blocks ahead).
   const int num_vertices = 333;
   for (int k = 1; k <= kMaxJobInfluences; ++k) {
@@ -324,6 +353,10 @@ TEST(SkinningJobResult, FloatMatchesTemplatesOnEveryPath) { ExpectKernelMatchesT
 TEST(SkinningJobResult, DoubleMatchesTemplatesOnEveryPath) { ExpectKernelMatchesTemplates<double>(false); }
 TEST(SkinningJobResult, FloatRigidPaletteMatchesTemplatesOnEveryPath) { ExpectKernelMatchesTemplates<float>(true); }
 TEST(SkinningJobResult, DoubleRigidPaletteMatchesTemplatesOnEveryPath) { ExpectKernelMatchesTemplates<double>(true); }
+TEST(SkinningJobResult, FloatOneHemisphereMatchesTemplatesOnEveryPath) { ExpectKernelMatchesTemplates<float>(false, true); }
+TEST(SkinningJobResult, FloatOneHemisphereRigidPaletteMatchesTemplatesOnEveryPath) {
+  ExpectKernelMatchesTemplates<float>(true, true);
+}
 
 // identity_stretch(): set by an Update() with kAll whose every stretch is (within a few ulp) the identity,
 // cleared by any scaled joint, by kLinear and by a failed Update(); carried by copies and moves.
@@ -336,7 +369,12 @@ TEST(SkinningJobResult, PaletteDetectsIdentityStretch) {
   EXPECT_TRUE(palette.identity_stretch());
   for (int j = 0; j < num_joints; ++j) {  // rounding of the split snapped to exactly I
     const float* s = palette.rigid_data() + j * SkinningPaletteF::kRigidEntry;
-    for (int c = 0; c < 9; ++c) EXPECT_EQ(s[c], c % 4 == 0 ? 1.0f : 0.0f) << "joint " << j << " entry " << c;
+    for (int c = 0; c < 9; ++c) {
+      EXPECT_EQ(s[SkinningPaletteF::kRigidStretchOffset + c], c % 4 == 0 ? 1.0f : 0.0f) << "joint " << j << " entry " << c;
+    }
+    for (int c = 0; c < 8; ++c) {  // the symmetric form: s00 s01 s02 s11 s12 s22, 2 zeros
+      EXPECT_EQ(s[c], c == 0 || c == 3 || c == 5 ? 1.0f : 0.0f) << "joint " << j << " entry " << c;
+    }
   }
   SkinningPaletteF copy = palette;
   EXPECT_TRUE(copy.identity_stretch());
@@ -406,6 +444,126 @@ TEST(SkinningJobResult, IdentityStretchFastPathEqualsFullBlend) {
       }
     }
   }
+}
+
+// Three rotations that no choice of signs puts in one hemisphere: the identity and 160° either way about
+// x (each at 80° from the identity as quaternions, 160° from each other).
+const std::vector<Affine3<double>>& TurnedApart() {
+  static const std::vector<Affine3<double>> m = [] {
+    std::vector<Affine3<double>> out(3, Affine3<double>::Identity());
+    out[1].linear() = Eigen::AngleAxisd(160 * testing::kPi / 180, Vector3d::UnitX()).toRotationMatrix();
+    out[2].linear() = Eigen::AngleAxisd(-160 * testing::kPi / 180, Vector3d::UnitX()).toRotationMatrix();
+    out[1].translation() = Vector3d(0.3, -0.2, 0.5);
+    return out;
+  }();
+  return m;
+}
+
+// one_hemisphere(): set where every two joints' rotations lie within 90° of each other as quaternions,
+// whichever sign the split gives each (the palette aligns them with joint 0's); cleared by three joints
+// that no signs reconcile, by kLinear and by a failed Update(); carried by copies and moves. Also for
+// palettes past kHemisphereExactJoints (the sufficient test). direct_rigid_blend() with it, unless a
+// joint's matrix is singular.
+TEST(SkinningJobResult, PaletteDetectsOneHemisphere) {
+  std::mt19937 rng(3);
+  for (int num_joints : {1, 9, SkinningPaletteF::kHemisphereExactJoints + 44}) {
+    std::vector<Affine3<double>> skinning = CoherentRotations(rng, RandomSkinning(rng, num_joints));
+    SkinningPaletteF palette(num_joints);
+    ASSERT_TRUE(palette.Update(skinning).ok());
+    EXPECT_TRUE(palette.one_hemisphere()) << num_joints << " joints";
+    EXPECT_TRUE(palette.direct_rigid_blend()) << num_joints << " joints";
+    for (int j = 0; j < num_joints; ++j) {  // signs aligned with joint 0's; the linear entry carries q too
+      const float* q0 = palette.rigid_data() + SkinningPaletteF::kRigidRealOffset;
+      const float* q = q0 + j * SkinningPaletteF::kRigidEntry;
+      EXPECT_GT(q[0] * q0[0] + q[1] * q0[1] + q[2] * q0[2] + q[3] * q0[3], 0.0f) << "joint " << j;
+      const float* lin = palette.linear_data() + j * SkinningPaletteF::kLinearEntry;
+      for (int c = 0; c < 4; ++c) EXPECT_EQ(lin[12 + c], q[c]) << "joint " << j;
+    }
+    SkinningPaletteF copy = palette;
+    EXPECT_TRUE(copy.one_hemisphere());
+    EXPECT_TRUE(copy.direct_rigid_blend());
+    SkinningPaletteF moved = std::move(copy);
+    EXPECT_TRUE(moved.one_hemisphere());
+    EXPECT_TRUE(moved.direct_rigid_blend());
+    EXPECT_FALSE(copy.one_hemisphere());  // NOLINT(bugprone-use-after-move): moved-from is empty
+    EXPECT_FALSE(copy.direct_rigid_blend());  // NOLINT(bugprone-use-after-move)
+    {  // A joint scaled to zero along an axis keeps S = A (not symmetric): the kernels align signs.
+      const Affine3<double> kept = skinning[0];
+      skinning[0].linear() = kept.linear() * Eigen::Vector3d(1, 1, 0).asDiagonal();
+      ASSERT_TRUE(palette.Update(skinning).ok());
+      EXPECT_FALSE(palette.direct_rigid_blend()) << num_joints << " joints";
+      skinning[0] = kept;
+    }
+    if (num_joints >= 3) {
+      const std::vector<Affine3<double>> kept = skinning;
+      std::copy(TurnedApart().begin(), TurnedApart().end(), skinning.end() - 3);
+      ASSERT_TRUE(palette.Update(skinning).ok());
+      EXPECT_FALSE(palette.one_hemisphere()) << num_joints << " joints";
+      skinning = kept;
+    }
+    ASSERT_TRUE(palette.Update(skinning, PaletteContents::kLinear).ok());
+    EXPECT_FALSE(palette.one_hemisphere());
+    for (int c = 12; c < SkinningPaletteF::kLinearEntry; ++c) EXPECT_EQ(palette.linear_data()[c], 0.0f);
+    skinning[0].matrix()(0, 0) = std::numeric_limits<double>::quiet_NaN();
+    EXPECT_FALSE(palette.Update(skinning).ok());
+    EXPECT_FALSE(palette.one_hemisphere());
+  }
+}
+
+// The float kernels' direct blend (one_hemisphere()) gives, bit for bit, what aligning signs to the pivot
+// gives. Two palettes with the same joints, the second with three more that no vertex uses and no signs
+// put in one hemisphere (so that it aligns signs): equal positions and normals for every method, rigid and
+// scaled palettes, on every path; also with all-zero weights, weights scaled up, and cancelling pairs
+// (w and -w on one joint: a degenerate blend, the pivot's parts).
+TEST(SkinningJobResult, DirectRigidBlendEqualsAlignedBlend) {
+  IsaGuard guard;
+  std::mt19937 rng(17);
+  double worst_p = 0, worst_n = 0;
+  const int num_joints = 10;
+  for (bool rigid : {true, false}) {
+    std::vector<Affine3<double>> skinning = CoherentRotations(
+        rng, rigid ? RandomRigidSkinning(rng, num_joints) : RandomSkinning(rng, num_joints));
+    SkinningPaletteF direct(num_joints), aligned(num_joints + 3);
+    ASSERT_TRUE(direct.Update(skinning).ok());
+    skinning.insert(skinning.end(), TurnedApart().begin(), TurnedApart().end());
+    ASSERT_TRUE(aligned.Update(skinning).ok());
+    ASSERT_TRUE(direct.direct_rigid_blend());
+    ASSERT_FALSE(aligned.one_hemisphere());
+    ASSERT_FALSE(aligned.direct_rigid_blend());
+    ASSERT_EQ(direct.identity_stretch(), rigid);
+    ASSERT_EQ(aligned.identity_stretch(), rigid);
+    for (int k : {1, 2, 3, 4, 5, 8}) {
+      Mesh mesh = RandomMesh(rng, 100, k, num_joints);
+      for (int v = 0; v < mesh.num_vertices; ++v) {
+        for (int i = 0; i < k; ++i) {
+          float& w = mesh.weights[v * Mesh::kStride + i];
+          w = v % 5 == 0 ? 0.0f : v % 5 == 1 ? 1.7f * w : w;  // all zero, scaled up, as given
+        }
+        if (k >= 2 && v % 9 == 4) {  // a cancelling pair on one joint
+          mesh.joints[v * Mesh::kStride + 1] = mesh.joints[v * Mesh::kStride];
+          mesh.weights[v * Mesh::kStride + 1] = -mesh.weights[v * Mesh::kStride];
+        }
+      }
+      for (SkinningMethod method : kAllMethods) {
+        for (SkinningIsa isa : SupportedIsas()) {
+          ASSERT_TRUE(internal::SetIsaOverride(isa));
+          Buffers<float> a = MakeBuffers<float>(mesh, Layout::kPacked), b = MakeBuffers<float>(mesh, Layout::kPacked);
+          ASSERT_TRUE(MakeJob(method, direct, mesh, a, true).Run().ok());
+          ASSERT_TRUE(MakeJob(method, aligned, mesh, b, true).Run().ok());
+          for (int v = 0; v < mesh.num_vertices; ++v) {
+            const std::string where = std::string(SkinningMethodName(method)) + (rigid ? " rigid" : " scaled") +
+                                      " k=" + std::to_string(k) + " v=" + std::to_string(v) + " " +
+                                      internal::SkinningIsaName(isa);
+            EXPECT_LE((Read(a.opos, v) - Read(b.opos, v)).cwiseAbs().maxCoeff(), 1e-6) << where;
+            EXPECT_LE((Read(a.onrm, v) - Read(b.onrm, v)).cwiseAbs().maxCoeff(), 1e-6) << where;
+            worst_p = std::max(worst_p, (Read(a.opos, v) - Read(b.opos, v)).cwiseAbs().maxCoeff());
+            worst_n = std::max(worst_n, (Read(a.onrm, v) - Read(b.onrm, v)).cwiseAbs().maxCoeff());
+          }
+        }
+      }
+    }
+  }
+  std::printf("direct x aligned rigid blend: largest difference %.3g in positions, %.3g in normals\n", worst_p, worst_n);
 }
 
 TEST(SkinningJobResult, ReportsThePathsItRuns) {

@@ -5,6 +5,8 @@
 #include <ceres/jet.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cstdio>
 #include <filesystem>
 #include <functional>
 
@@ -13,6 +15,7 @@
 #include "rigsolve/skin/cor.h"
 #include "rigsolve/skin/dqs.h"
 #include "rigsolve/skin/skin_mesh.h"
+#include "rigsolve/skin/skinning_job.h"
 #include "rigsolve/skin/vertex_transform.h"
 #include "rigsolve/skin/volume.h"
 
@@ -480,6 +483,75 @@ TEST(SkinningMethodsResult, DqsEqualsLbsOnScaledJointsWhereInfluencesAgree) {
       }
       EXPECT_GT(checked, 0);
     }
+  }
+}
+
+// The sample animations keep every frame's rotations in one hemisphere (SkinningPalette::one_hemisphere(),
+// and so direct_rigid_blend(): the float kernels' direct rigid blend), and that path's DQS on the sample meshes matches the double
+// templates (SkinMesh) to float precision.
+TEST(SkinningMethodsResult, SampleAnimationsTakeTheDirectRigidBlend) {
+  const std::filesystem::path root = RIGSOLVE_GLTF_SAMPLES;
+  if (!std::filesystem::exists(root / "CesiumMan")) GTEST_SKIP() << "glTF samples not found at " << root;
+  for (const char* file : {"SimpleSkin/glTF/SimpleSkin.gltf", "RiggedSimple/glTF-Binary/RiggedSimple.glb",
+                           "RiggedFigure/glTF-Binary/RiggedFigure.glb", "CesiumMan/glTF-Binary/CesiumMan.glb"}) {
+    SCOPED_TRACE(file);
+    Result<GltfDocument> doc = ReadGltf((root / file).string());
+    ASSERT_TRUE(doc.ok());
+    const Skeleton& s = doc->skins[0].skeleton;
+    const MeshPrimitive& prim = doc->meshes[0].primitives[0];
+    SkinWeights w = prim.weights;
+    w.Normalize();
+    const int nv = w.num_vertices();
+    std::vector<float> rest(3 * static_cast<size_t>(nv)), out(rest.size());
+    for (int v = 0; v < nv; ++v) {
+      for (int c = 0; c < 3; ++c) rest[3 * v + c] = static_cast<float>(prim.positions(v, c));
+    }
+    SkinningPaletteF palette(s.num_joints());
+    const Animation& anim = doc->animations[0];
+    const int frames = 48;
+    double smallest_dot = 1;  // over every pair of joints' stored rotations and every frame
+    for (int f = 0; f <= frames; ++f) {
+      const double time = anim.StartTime() + (anim.EndTime() - anim.StartTime()) * f / frames;
+      Pose pose = RestPose(s);
+      SampleAnimation(anim, s, time, &pose);
+      const auto skinning = testing::SkinningFor(s, pose);
+      ASSERT_TRUE(palette.Update(skinning).ok());
+      EXPECT_TRUE(palette.one_hemisphere()) << "t " << time;
+      for (int a = 0; a < s.num_joints(); ++a) {
+        for (int b = a + 1; b < s.num_joints(); ++b) {
+          const float* qa = palette.rigid_data() + a * SkinningPaletteF::kRigidEntry + SkinningPaletteF::kRigidRealOffset;
+          const float* qb = palette.rigid_data() + b * SkinningPaletteF::kRigidEntry + SkinningPaletteF::kRigidRealOffset;
+          smallest_dot = std::min(smallest_dot, double(qa[0]) * qb[0] + double(qa[1]) * qb[1] +
+                                                    double(qa[2]) * qb[2] + double(qa[3]) * qb[3]);
+        }
+      }
+      EXPECT_TRUE(palette.direct_rigid_blend()) << "t " << time;
+      SkinningJobF job;
+      job.method = SkinningMethod::kDqs;
+      job.influences = w.influences;
+      job.palette = &palette;
+      job.end = static_cast<size_t>(nv);
+      job.in_positions = Vec3Stream<const float>::Packed(rest.data(), nv);
+      job.out_positions = Vec3Stream<float>::Packed(out.data(), nv);
+      job.joint_indices = {w.joints.data(), static_cast<size_t>(nv), w.influences * sizeof(uint16_t)};
+      job.joint_weights = {w.weights.data(), static_cast<size_t>(nv), w.influences * sizeof(float)};
+      ASSERT_TRUE(job.Run().ok()) << job.Validate().ToString();
+      SkinMeshInput in;
+      in.skinning = skinning;
+      in.rest = &prim.positions;
+      in.weights = &w;
+      in.method = SkinningMethod::kDqs;
+      Points3d dqs, normals;
+      ASSERT_TRUE(SkinMesh(in, &dqs, &normals).ok());
+      const double diag = (dqs.colwise().maxCoeff() - dqs.colwise().minCoeff()).norm();
+      double worst = 0;
+      for (int v = 0; v < nv; ++v) {
+        worst = std::max(worst, (Eigen::Vector3d(out[3 * v], out[3 * v + 1], out[3 * v + 2]) - dqs.row(v).transpose()).norm());
+      }
+      EXPECT_LT(worst, 1e-5 * diag) << "t " << time;
+    }
+    std::printf("%s: %d joints, smallest dot product of two joints' rotations over %d frames %.3f\n", file,
+                s.num_joints(), frames + 1, smallest_dot);
   }
 }
 

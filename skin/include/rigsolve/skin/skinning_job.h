@@ -69,8 +69,12 @@
 // Speed. Kernels process blocks of 32 vertices: per vertex the k palette entries are blended with
 // whole-vector FMAs, then the block is transformed in structure-of-arrays loops the compiler vectorises
 // across vertices (on AVX-512 and AVX2 with float, the dual quaternions and blended rows reach those loops
-// through hand-written transposes). The library is built for baseline x86-64 and dispatches at run time to AVX2+FMA or
-// AVX-512 code where the CPU has it (no -march=native needed). Packed (V x 3) and planar streams have
+// through hand-written transposes). In float, DQS, CoR and blend blend each vertex's dual quaternions
+// and stretch as one row where the palette's rotations need no sign alignment
+// (SkinningPalette::direct_rigid_blend(); every frame of the sample animations), else they stage each
+// influence's parts and align signs across the block, at a higher cost (docs/benchmarks.md). The library
+// is built for baseline x86-64 and dispatches at run time to AVX2+FMA or AVX-512 code where the CPU has
+// it (no -march=native needed). Packed (V x 3) and planar streams have
 // vectorised load/store paths; other strides take a scalar gather, and packed V x k indices and weights
 // a vectorised one. Each block prefetches the streams of the block 128 vertices ahead, the outputs for
 // writing (what lets large meshes run near the memory bound). Partition a mesh by influence count
@@ -138,6 +142,8 @@ class SkinningPalette {
   // Values per joint entry: linear entries 16 (a 64-byte row for float), rigid entries 32.
   static constexpr int kLinearEntry = 16;
   static constexpr int kRigidEntry = 32;
+  static constexpr int kRigidRealOffset = 8;      // rotation x y z w, then the dual part's x y z w
+  static constexpr int kRigidStretchOffset = 16;   // S row-major
 
   SkinningPalette() = default;
   explicit SkinningPalette(int num_joints);
@@ -168,10 +174,34 @@ class SkinningPalette {
   static constexpr int kIdentityStretchUlps = 8;
   bool identity_stretch() const { return has_rigid() && identity_stretch_; }
 
+  // Whether the last Update() (with kAll) found every two joints' rotations within 90° of each other as
+  // unit quaternions (q_a · q_b >= kHemisphereMinDot, each joint's sign chosen to agree with joint 0's;
+  // as rotations, less than 180° apart): true of every frame of the four sample glTF animations
+  // (tests/skin/skinning_methods_test.cc), false for rotations drawn at random. DQS's alignment of signs
+  // to each vertex's pivot then changes no sign. Exact for palettes of up to kHemisphereExactJoints
+  // joints; larger ones use a sufficient test (every rotation within 44.9° of their mean) that may
+  // report false where the exact test would not.
+  static constexpr double kHemisphereMinDot = 1e-4;
+  static constexpr int kHemisphereExactJoints = 256;
+  bool one_hemisphere() const { return has_rigid() && one_hemisphere_; }
+
+  // Whether the float kernels of DQS, CoR and blend blend each vertex's dual quaternions directly,
+  // weights as given, with the stretch in the same 16-value row: one_hemisphere(), and every stretch
+  // symmetric to within kSymmetricStretchUlps × ε (all but singular matrices, whose split keeps S = A,
+  // see rigid_stretch.h). The values are those of the aligned blend up to rounding: a few float ulp, from
+  // fused multiply-adds in a different order and the symmetrised stretch. Otherwise, and for double,
+  // the kernels align signs across each block.
+  static constexpr int kSymmetricStretchUlps = 64;
+  bool direct_rigid_blend() const { return one_hemisphere() && symmetric_stretch_; }
+
   // Raw entries for the kernels, (J + 1) x kLinearEntry and (J + 1) x kRigidEntry, 64-byte aligned:
-  //   linear: the 3x4 matrix row-major (m00 m01 m02 t0 m10 m11 m12 t1 m20 m21 m22 t2), then 4 zeros.
-  //   rigid:  stretch S row-major (9), 7 zeros, rotation quaternion (x y z w), dual part (x y z w),
-  //           8 zeros.
+  //   linear: the 3x4 matrix row-major (m00 m01 m02 t0 m10 m11 m12 t1 m20 m21 m22 t2), then the rigid
+  //           split's rotation quaternion (x y z w; zeros for kLinear), which CoR blends with the 3x4.
+  //   rigid:  the upper triangle of (S + Sᵀ) / 2 (s00 s01 s02 s11 s12 s22), 2 zeros, rotation
+  //           quaternion (x y z w), dual part (x y z w); then S row-major (9) and 7 zeros. The first 16
+  //           values blend in one 64-byte row, stretch and dual quaternion together (direct_rigid_blend();
+  //           for an identity stretch the first value blends to Σ w_i); the aligned blend reads S and
+  //           the parts apart. Each joint's quaternion sign agrees with joint 0's (q · q_0 >= 0).
   // (S is symmetric for det > 0 but not for singular matrices, see rigid_stretch.h: all 9 are kept;
   // within kIdentityStretchUlps × ε of the identity it is stored as exactly I, see identity_stretch().)
   const T* linear_data() const { return linear_; }
@@ -182,10 +212,13 @@ class SkinningPalette {
   void Allocate(int num_joints);
   template <typename U>
   Status UpdateImpl(std::span<const Affine3<U>> skinning, PaletteContents contents);
+  bool RotationsInOneHemisphere() const;
   int num_joints_ = 0;
   bool ready_ = false;
   PaletteContents contents_ = PaletteContents::kLinear;
   bool identity_stretch_ = false;
+  bool one_hemisphere_ = false;
+  bool symmetric_stretch_ = false;
   std::unique_ptr<T, Free> storage_;
   T* linear_ = nullptr;
   T* rigid_ = nullptr;
