@@ -572,6 +572,14 @@ RIGSOLVE_KERNEL_INLINE void TransposeBlendedParts(Block<T, K>* __restrict blk) {
 #endif
 }
 
+// A weight's bits without the sign: zero exactly for +0 and -0 (how both rigid blends tell an all-zero
+// lane, so that they agree on which lanes take the stand-in pivot).
+RIGSOLVE_KERNEL_INLINE uint32_t MagnitudeBits(float w) {
+  uint32_t bits;
+  std::memcpy(&bits, &w, sizeof(bits));
+  return bits & 0x7fffffffu;
+}
+
 template <typename T, int kMethod, int K, bool kIdentityS>
 RIGSOLVE_KERNEL_INLINE void StageRigidWeights(uint32_t nj, const Influences<K>* __restrict inf,
                                               Block<T, K>* __restrict blk) {
@@ -581,9 +589,7 @@ RIGSOLVE_KERNEL_INLINE void StageRigidWeights(uint32_t nj, const Influences<K>* 
     uint32_t any = 0;
     for (int i = 0; i < K; ++i) {
       const float wf = inf->w[v * K + i];
-      uint32_t bits;
-      std::memcpy(&bits, &wf, sizeof(bits));
-      any |= bits & 0x7fffffffu;
+      any |= MagnitudeBits(wf);
       blk->wv[i][v] = T(wf);
       sum += T(wf);
     }
@@ -691,11 +697,8 @@ Qd<T> RigidFallback(const T* __restrict pal, const Influences<K>* __restrict inf
   T w[K];
   uint32_t any = 0;
   for (int i = 0; i < K; ++i) {
-    const float wf = inf->w[v * K + i];
-    uint32_t bits;
-    std::memcpy(&bits, &wf, sizeof(bits));
-    any |= bits & 0x7fffffffu;
-    w[i] = T(wf);
+    any |= MagnitudeBits(inf->w[v * K + i]);
+    w[i] = T(inf->w[v * K + i]);
   }
   const uint32_t* off = inf->off + v * K;
   if (any == 0) {
