@@ -1,10 +1,22 @@
 #!/usr/bin/env bash
-# Quick start, part 1: install dependencies, build (release preset), run the demo.
+# Quick start, part 1: the main job only. Installs the packages the libraries need, builds the libraries,
+# the rigsolve command and the Python module (release), and runs the demo into out/demo. The tests,
+# benchmarks and fuzzers are scripts/test.sh's.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+start=$(date +%s)
 # ccache: paths relative to the checkout, so clones in other folders share the cache.
 export CCACHE_BASEDIR="${CCACHE_BASEDIR:-$PWD}" CCACHE_NOHASHDIR="${CCACHE_NOHASHDIR:-true}"
 bash scripts/install_deps.sh
-cmake --preset release >/dev/null
-cmake --build --preset release
-./build/release/tools/rigsolve demo --out-dir out/demo
+cmake --preset app >/dev/null
+cmake --build --preset app
+rigsolve=build/release/tools/rigsolve
+"$rigsolve" demo --out-dir out/demo
+cat <<END
+rigsolve: set up in $(( $(date +%s) - start )) s
+  the command:       $rigsolve (rigsolve --help)
+  the Python module: build/release/python (PYTHONPATH=build/release/python python3 -c 'import rigsolve')
+  the demo's files:  out/demo/character.glb, out/demo/posed.glb
+next, try:           $rigsolve info out/demo/character.glb
+and the test suite:  bash scripts/test.sh
+END

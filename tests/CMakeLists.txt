@@ -28,7 +28,7 @@ rigsolve_add_test(skin_test
   SOURCES skin/skin_weights_test.cc skin/lbs_test.cc skin/skinning_methods_test.cc skin/weight_init_test.cc skin/volume_test.cc skin/skinning_job_test.cc
   LIBS rigsolve::skin rigsolve::io Ceres::ceres)
 rigsolve_add_test(io_test
-  SOURCES io/gltf_reader_test.cc io/gltf_writer_test.cc io/obj_test.cc
+  SOURCES io/gltf_reader_test.cc io/gltf_writer_test.cc io/gltf_edit_test.cc io/obj_test.cc
   LIBS rigsolve::io nlohmann_json::nlohmann_json)
 
 # Tests write .glb files into RIGSOLVE_TEST_OUTPUT; each requires the fixture `glb_output`, whose setup
@@ -63,6 +63,23 @@ if(TARGET rigsolve_cli)
     COMMAND ${RIGSOLVE_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/tools/fit_pose_cli_test.py
       --rigsolve $<TARGET_FILE:rigsolve_cli> --data ${RIGSOLVE_GLTF_SAMPLES} --out ${RIGSOLVE_TEST_OUTPUT}/fit_pose_cli)
   set_tests_properties(fit_pose_cli PROPERTIES SKIP_RETURN_CODE 77 FIXTURES_REQUIRED glb_output LABELS cli)
+  # Lossless writing: convert, skin-weights, fit-pose and fit-weights keep every part they did not compute
+  # (generated feature files always; the shared samples where present), checked by the validator too.
+  add_test(NAME gltf_roundtrip
+    COMMAND ${RIGSOLVE_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/io/roundtrip_test.py
+      --rigsolve $<TARGET_FILE:rigsolve_cli> --data ${RIGSOLVE_GLTF_SAMPLES} --out ${RIGSOLVE_TEST_OUTPUT}/roundtrip
+      --validator ${PROJECT_SOURCE_DIR}/tools/gltf_validator)
+  set_tests_properties(gltf_roundtrip PROPERTIES FIXTURES_REQUIRED glb_output LABELS cli)
+  # A newcomer's first commands: frame lists, outputs checked before work, range messages (issue 18).
+  add_test(NAME first_contact
+    COMMAND ${RIGSOLVE_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/tools/first_contact_test.py
+      --rigsolve $<TARGET_FILE:rigsolve_cli> --out ${RIGSOLVE_TEST_OUTPUT}/first_contact)
+  set_tests_properties(first_contact PROPERTIES FIXTURES_REQUIRED glb_output LABELS cli)
+  # The README's Quick start: its scripts exist, and setup.sh's demo works in a fresh clone (no out/).
+  add_test(NAME quickstart
+    COMMAND ${RIGSOLVE_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/tools/quickstart_test.py
+      --source ${PROJECT_SOURCE_DIR} --rigsolve $<TARGET_FILE:rigsolve_cli>)
+  set_tests_properties(quickstart PROPERTIES LABELS cli)
 endif()
 
 # find_package(rigsolve) from the install tree, in a separate project.

@@ -12,6 +12,7 @@
 #include <set>
 #include <unordered_map>
 
+#include "gltf_source.h"
 #include "rigsolve/io/gltf.h"
 
 namespace rigsolve {
@@ -335,6 +336,7 @@ class Reader {
     out.name = skin.name.empty() ? "skin_" + Str(s) : skin.name;
     out.skeleton = std::move(skeleton).value();
     for (int j : skin.joints) out.joint_of_slot.push_back(out.skeleton.FindSource(j));
+    out.source_skin = s;
     doc_.skins.push_back(std::move(out));
     return Status::Ok();
   }
@@ -352,11 +354,14 @@ class Reader {
     Mesh out;
     out.name = mesh.name.empty() ? (node.name.empty() ? "mesh_" + Str(node.mesh) : node.name) : mesh.name;
     out.skin = node.skin;
+    out.source_node = n;
+    out.source_mesh = node.mesh;
     for (int p = 0; p < static_cast<int>(mesh.primitives.size()); ++p) {
       const std::string label = NodeLabel(n) + " mesh " + Str(node.mesh) + " primitive " + Str(p);
       MeshPrimitive prim;
       bool keep = true;
       RIGSOLVE_RETURN_IF_ERROR(ReadPrimitive(mesh.primitives[p], doc_.skins[node.skin], m_.skins[node.skin], label, &prim, &keep));
+      prim.source_primitive = p;
       if (keep) out.primitives.push_back(std::move(prim));
     }
     doc_.meshes.push_back(std::move(out));
@@ -534,8 +539,30 @@ class Reader {
   std::vector<Transform<double>> local_;
 };
 
-// rigsolve reads no textures: accept every image without decoding it (and without stb's allocations).
-bool SkipImage(tinygltf::Image*, const int, std::string*, std::string*, int, int, const unsigned char*, int, void*) {
+// rigsolve decodes no textures: every image is accepted as it is (no stb decoding or allocations); the
+// encoded bytes of images given by a URI are kept for the writer, which embeds them (those in a buffer
+// view are in the buffers already).
+bool KeepImageBytes(tinygltf::Image* image, const int, std::string*, std::string*, int, int, const unsigned char* bytes,
+                    int size, void*) {
+  if (image->bufferView < 0 && bytes != nullptr && size > 0) {
+    image->image.assign(bytes, bytes + size);
+    image->as_is = true;
+  }
+  return true;
+}
+
+// The file as parsed, for the writer to edit. Fails only when the JSON that tinygltf accepted does not
+// parse here; the document is then written anew, and says so.
+bool KeepSource(std::span<const uint8_t> json_bytes, tinygltf::Model* model, GltfDocument* doc) {
+  auto source = std::make_shared<GltfSource>();
+  source->json = nlohmann::json::parse(json_bytes.begin(), json_bytes.end(), nullptr, /*allow_exceptions=*/false);
+  if (!source->json.is_object()) return false;
+  for (tinygltf::Buffer& b : model->buffers) source->buffers.push_back(std::move(b.data));
+  for (tinygltf::Image& image : model->images) {
+    source->image_bytes.push_back(image.as_is ? std::move(image.image) : std::vector<unsigned char>{});
+  }
+  source->as_read = *doc;
+  doc->source = std::move(source);
   return true;
 }
 
@@ -622,7 +649,7 @@ Result<GltfDocument> Parse(std::span<const uint8_t> bytes, const std::string& ba
     }
   }
   tinygltf::TinyGLTF loader;
-  loader.SetImageLoader(&SkipImage, nullptr);
+  loader.SetImageLoader(&KeepImageBytes, nullptr);
   if (base_dir.empty()) {
     loader.SetFsCallbacks({&NoFileExists, &tinygltf::ExpandFilePath, &NoFileRead, &tinygltf::WriteWholeFile, nullptr});
   } else {
@@ -637,7 +664,13 @@ Result<GltfDocument> Parse(std::span<const uint8_t> bytes, const std::string& ba
   if (model.asset.version.rfind("2.", 0) != 0) return Unimplemented("asset.version is '" + model.asset.version + "'; only glTF 2.x is supported");
   Reader reader(model, options);
   Result<GltfDocument> doc = reader.Read();
-  if (doc.ok() && !warn.empty()) doc->diagnostics.push_back({"TINYGLTF_WARNING", FirstLine(warn)});
+  if (!doc.ok()) return doc;
+  if (!warn.empty()) doc->diagnostics.push_back({"TINYGLTF_WARNING", FirstLine(warn)});
+  uint32_t json_length = static_cast<uint32_t>(bytes.size());
+  if (binary) std::memcpy(&json_length, bytes.data() + 12, 4);
+  if (!KeepSource(bytes.subspan(binary ? 20 : 0, json_length), &model, &*doc)) {
+    doc->diagnostics.push_back({"SOURCE_NOT_KEPT", "the JSON could not be kept for writing back; a written file is built anew"});
+  }
   return doc;
 }
 

@@ -1,6 +1,8 @@
-// WriteGlb / WriteGlbToMemory: a GltfDocument to one .glb through tinygltf's serialiser.
+// WriteGlb / WriteGlbToMemory: a document read from a file is written by editing that file
+// (gltf_edit.cc); any other, or one that no longer matches its file, as a new .glb through tinygltf's
+// serialiser (here).
 //
-// Layout of what is written, chosen so that the Khronos validator reports nothing:
+// Layout of a new file, chosen so that the Khronos validator reports nothing:
 // - one buffer (the GLB BIN chunk); one buffer view per accessor, each starting on a 4-byte boundary,
 //   tightly packed (so no byteStride), with target ARRAY_BUFFER / ELEMENT_ARRAY_BUFFER on vertex and
 //   index views only (inverse bind matrices and animation data have none, as the spec asks);
@@ -22,14 +24,18 @@
 #include <vector>
 
 #include "atomic_file.h"
+#include "gltf_edit.h"
+#include "gltf_encode.h"
 #include "rigsolve/io/gltf.h"
 
 namespace rigsolve {
 namespace {
 
-constexpr int kMaxInfluenceSets = 16;  // SkinWeights holds at most 64 influences
-// A GLB's total length is a uint32; leave room for the JSON chunk.
-constexpr size_t kMaxBinBytes = size_t{0xFFFFFFFF} - (size_t{64} << 20);
+using io_internal::AccessorData;
+using io_internal::CheckName;
+using io_internal::IsValidUtf8;
+using io_internal::kMaxBinBytes;
+using io_internal::kMaxInfluenceSets;
 
 // Returns false when x is not finite as a float (NaN, Inf, or a finite double past float's range).
 bool ToFloat(double x, float* out) {
@@ -37,38 +43,13 @@ bool ToFloat(double x, float* out) {
   return std::isfinite(*out);
 }
 
-// JSON strings must be valid UTF-8; the serialiser would otherwise fail (or throw) deep inside.
-bool IsValidUtf8(const std::string& s) {
-  size_t i = 0;
-  const size_t n = s.size();
-  while (i < n) {
-    const unsigned char c = static_cast<unsigned char>(s[i]);
-    int extra = 0;
-    uint32_t cp = 0;
-    if (c < 0x80) { ++i; continue; }
-    if ((c & 0xE0) == 0xC0) { extra = 1; cp = c & 0x1F; }
-    else if ((c & 0xF0) == 0xE0) { extra = 2; cp = c & 0x0F; }
-    else if ((c & 0xF8) == 0xF0) { extra = 3; cp = c & 0x07; }
-    else return false;
-    if (i + extra >= n) return false;  // truncated sequence
-    for (int k = 1; k <= extra; ++k) {
-      const unsigned char d = static_cast<unsigned char>(s[i + k]);
-      if ((d & 0xC0) != 0x80) return false;
-      cp = (cp << 6) | (d & 0x3F);
-    }
-    // Overlong forms, surrogates and code points past U+10FFFF.
-    if ((extra == 1 && cp < 0x80) || (extra == 2 && cp < 0x800) || (extra == 3 && cp < 0x10000) ||
-        (cp >= 0xD800 && cp <= 0xDFFF) || cp > 0x10FFFF) {
-      return false;
-    }
-    i += extra + 1;
+int TinyGltfType(int components) {
+  switch (components) {
+    case 3: return TINYGLTF_TYPE_VEC3;
+    case 4: return TINYGLTF_TYPE_VEC4;
+    case 16: return TINYGLTF_TYPE_MAT4;
   }
-  return true;
-}
-
-Status CheckName(const std::string& name, const std::string& what) {
-  if (!IsValidUtf8(name)) return InvalidArgument(what + ": name is not valid UTF-8");
-  return Status::Ok();
+  return TINYGLTF_TYPE_SCALAR;
 }
 
 std::string Label(const char* kind, size_t index, const std::string& name) {
@@ -82,28 +63,26 @@ class BufferBuilder {
  public:
   explicit BufferBuilder(tinygltf::Model* model) : model_(model) {}
 
-  // A view over `bytes` (copied) plus an accessor of `count` elements; returns the accessor index.
-  int Add(const void* bytes, size_t num_bytes, int component_type, int type, size_t count, int target,
-          std::vector<double> min_values = {}, std::vector<double> max_values = {}) {
+  // A view over `data`'s bytes (copied) plus an accessor; returns the accessor index.
+  int Add(const AccessorData& data) {
     const size_t offset = data_.size();
-    const auto* p = static_cast<const unsigned char*>(bytes);
-    data_.insert(data_.end(), p, p + num_bytes);
+    data_.insert(data_.end(), data.bytes.begin(), data.bytes.end());
     data_.resize((data_.size() + 3) & ~size_t{3}, 0);  // next view on a 4-byte boundary
 
     tinygltf::BufferView view;
     view.buffer = 0;
     view.byteOffset = offset;
-    view.byteLength = num_bytes;
-    view.target = target;
+    view.byteLength = data.bytes.size();
+    view.target = data.target;
     model_->bufferViews.push_back(std::move(view));
 
     tinygltf::Accessor accessor;
     accessor.bufferView = static_cast<int>(model_->bufferViews.size()) - 1;
-    accessor.componentType = component_type;
-    accessor.type = type;
-    accessor.count = count;
-    accessor.minValues = std::move(min_values);
-    accessor.maxValues = std::move(max_values);
+    accessor.componentType = data.component_type;
+    accessor.type = TinyGltfType(data.components);
+    accessor.count = data.count;
+    accessor.minValues = data.min;
+    accessor.maxValues = data.max;
     model_->accessors.push_back(std::move(accessor));
     return static_cast<int>(model_->accessors.size()) - 1;
   }
@@ -115,68 +94,6 @@ class BufferBuilder {
   tinygltf::Model* model_;
   std::vector<unsigned char> data_;
 };
-
-// Float V x 3 from a double V x 3, failing on values that are not finite as floats.
-Status ToFloatRows(const Points3d& in, const char* what, std::vector<float>* out) {
-  out->resize(static_cast<size_t>(in.rows()) * 3);
-  for (Eigen::Index v = 0; v < in.rows(); ++v) {
-    for (int c = 0; c < 3; ++c) {
-      if (!ToFloat(in(v, c), &(*out)[static_cast<size_t>(v) * 3 + c])) {
-        return InvalidArgument(std::string(what) + " of vertex " + std::to_string(v) +
-                               " is NaN, Inf or past float range");
-      }
-    }
-  }
-  return Status::Ok();
-}
-
-void MinMax3(const std::vector<float>& xyz, std::vector<double>* lo, std::vector<double>* hi) {
-  lo->assign(3, std::numeric_limits<double>::infinity());
-  hi->assign(3, -std::numeric_limits<double>::infinity());
-  for (size_t i = 0; i < xyz.size(); ++i) {
-    (*lo)[i % 3] = std::min<double>((*lo)[i % 3], xyz[i]);
-    (*hi)[i % 3] = std::max<double>((*hi)[i % 3], xyz[i]);
-  }
-}
-
-// The top `k` influences of one vertex: duplicates of a joint merged, sorted by weight (ties keep the
-// earlier slot), renormalised so that their float sum is 1 as the validator adds it; unused slots get
-// joint 0 and weight 0 (a non-zero joint with zero weight is a validator warning).
-// `scratch` is reused across vertices so that packing allocates once per primitive.
-Status PackVertexWeights(const SkinWeights& w, int v, int k, std::vector<std::pair<uint16_t, double>>* scratch,
-                         uint16_t* joints, float* weights) {
-  std::vector<std::pair<uint16_t, double>>& merged = *scratch;
-  merged.clear();
-  for (int i = 0; i < w.influences; ++i) {
-    const float x = w.weight(v, i);
-    if (x <= 0) continue;
-    const uint16_t j = w.joint(v, i);
-    auto it = std::find_if(merged.begin(), merged.end(), [j](const auto& e) { return e.first == j; });
-    if (it == merged.end()) {
-      merged.emplace_back(j, x);
-    } else {
-      it->second += x;
-    }
-  }
-  if (merged.empty()) {
-    return InvalidArgument("vertex " + std::to_string(v) + " has no non-zero weight (glTF needs weights summing to 1)");
-  }
-  std::stable_sort(merged.begin(), merged.end(), [](const auto& a, const auto& b) { return a.second > b.second; });
-  if (static_cast<int>(merged.size()) > k) merged.resize(k);
-  double sum = 0;
-  for (const auto& e : merged) sum += e.second;
-  std::fill(joints, joints + k, uint16_t{0});
-  std::fill(weights, weights + k, 0.0f);
-  for (size_t i = 0; i < merged.size(); ++i) {
-    weights[i] = static_cast<float>(merged[i].second / sum);
-    joints[i] = weights[i] > 0 ? merged[i].first : uint16_t{0};
-  }
-  // Put the float rounding residue on the largest weight (slot 0), summing in float as the validator does.
-  float acc = 0.0f;
-  for (int i = 0; i < k; ++i) acc += weights[i];
-  weights[0] += 1.0f - acc;
-  return Status::Ok();
-}
 
 struct SkinNodes {
   int first_node = 0;  // node of skeleton joint 0; joint j is first_node + j
@@ -191,7 +108,7 @@ Status WriteSkin(const Skin& skin, size_t index, tinygltf::Model* model, BufferB
   RIGSOLVE_RETURN_IF_ERROR(CheckName(skin.name, "skin"));
   nodes->first_node = static_cast<int>(model->nodes.size());
   std::vector<int> roots;
-  std::vector<float> ibm(static_cast<size_t>(n) * 16);
+  std::vector<Affine3<double>> ibm(n);
   for (int j = 0; j < n; ++j) {
     const std::string where = Label("joint", j, s.name(j));
     RIGSOLVE_RETURN_IF_ERROR(CheckName(s.name(j), where));
@@ -216,13 +133,10 @@ Status WriteSkin(const Skin& skin, size_t index, tinygltf::Model* model, BufferB
     model->nodes.push_back(std::move(node));
     if (s.parent(j) == kNoParent) roots.push_back(nodes->first_node + j);
 
-    // Column-major 4 x 4 with the affine bottom row 0 0 0 1.
-    Eigen::Matrix4d m = Eigen::Matrix4d::Identity();
-    m.topRows<3>() = s.inverse_bind(j).matrix();
-    for (int c = 0; c < 16; ++c) {
-      if (!ToFloat(m(c % 4, c / 4), &ibm[static_cast<size_t>(j) * 16 + c])) {
-        return InvalidArgument(where + ": inverse bind matrix is past float range");
-      }
+    ibm[j] = s.inverse_bind(j);
+    float unused;
+    for (double x : ibm[j].matrix().reshaped()) {
+      if (!ToFloat(x, &unused)) return InvalidArgument(where + ": inverse bind matrix is past float range");
     }
   }
 
@@ -245,8 +159,9 @@ Status WriteSkin(const Skin& skin, size_t index, tinygltf::Model* model, BufferB
   out.name = skin.name;
   out.skeleton = nodes->root_node;
   for (int j = 0; j < n; ++j) out.joints.push_back(nodes->first_node + j);
-  out.inverseBindMatrices = buffer->Add(ibm.data(), ibm.size() * sizeof(float), TINYGLTF_COMPONENT_TYPE_FLOAT,
-                                        TINYGLTF_TYPE_MAT4, n, 0);
+  AccessorData ibm_data;
+  RIGSOLVE_RETURN_IF_ERROR(io_internal::EncodeMatrices(ibm, "joint", &ibm_data));
+  out.inverseBindMatrices = buffer->Add(ibm_data);
   model->skins.push_back(std::move(out));
   return Status::Ok();
 }
@@ -259,110 +174,33 @@ Status WritePrimitive(const MeshPrimitive& p, const Skeleton* skeleton, int infl
   const size_t nv = static_cast<size_t>(num_vertices);
   out->mode = TINYGLTF_MODE_TRIANGLES;
 
-  std::vector<float> positions;
-  RIGSOLVE_RETURN_IF_ERROR(ToFloatRows(p.positions, "position", &positions));
-  std::vector<double> lo, hi;
-  MinMax3(positions, &lo, &hi);
-  out->attributes["POSITION"] =
-      buffer->Add(positions.data(), positions.size() * sizeof(float), TINYGLTF_COMPONENT_TYPE_FLOAT,
-                  TINYGLTF_TYPE_VEC3, nv, TINYGLTF_TARGET_ARRAY_BUFFER, std::move(lo), std::move(hi));
-
+  AccessorData data;
+  RIGSOLVE_RETURN_IF_ERROR(io_internal::EncodePositions(p.positions, &data));
+  out->attributes["POSITION"] = buffer->Add(data);
   if (p.normals.rows() != 0) {
-    if (p.normals.rows() != num_vertices) {
-      return InvalidArgument(std::to_string(p.normals.rows()) + " normals for " + std::to_string(num_vertices) +
-                             " vertices");
-    }
-    std::vector<float> normals(nv * 3);
-    for (Eigen::Index v = 0; v < num_vertices; ++v) {
-      const Vector3<double> n = p.normals.row(v).transpose();
-      const double len = n.norm();
-      if (!std::isfinite(len) || !(len > 1e-12)) {
-        return InvalidArgument("normal of vertex " + std::to_string(v) + " is zero, NaN or Inf");
-      }
-      // Normalised in double, then rounded: unit to float precision, as the validator checks.
-      for (int c = 0; c < 3; ++c) normals[static_cast<size_t>(v) * 3 + c] = static_cast<float>(n[c] / len);
-    }
-    out->attributes["NORMAL"] = buffer->Add(normals.data(), normals.size() * sizeof(float),
-                                            TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, nv,
-                                            TINYGLTF_TARGET_ARRAY_BUFFER);
+    RIGSOLVE_RETURN_IF_ERROR(io_internal::EncodeNormals(p.normals, num_vertices, &data));
+    out->attributes["NORMAL"] = buffer->Add(data);
   }
-
   if (p.colors.rows() != 0) {
-    if (p.colors.rows() != num_vertices) {
-      return InvalidArgument(std::to_string(p.colors.rows()) + " colours for " + std::to_string(num_vertices) + " vertices");
-    }
-    std::vector<float> colors(nv * 3);
-    for (Eigen::Index v = 0; v < num_vertices; ++v) {
-      for (int c = 0; c < 3; ++c) {
-        const double x = p.colors(v, c);
-        if (!(x >= 0 && x <= 1)) return InvalidArgument("colour of vertex " + std::to_string(v) + " is outside [0, 1]");
-        colors[static_cast<size_t>(v) * 3 + c] = static_cast<float>(x);
-      }
-    }
-    out->attributes["COLOR_0"] = buffer->Add(colors.data(), colors.size() * sizeof(float), TINYGLTF_COMPONENT_TYPE_FLOAT,
-                                             TINYGLTF_TYPE_VEC3, nv, TINYGLTF_TARGET_ARRAY_BUFFER);
+    RIGSOLVE_RETURN_IF_ERROR(io_internal::EncodeColors(p.colors, num_vertices, &data));
+    out->attributes["COLOR_0"] = buffer->Add(data);
   }
-
   if (p.indices.empty()) {
     if (nv % 3 != 0) {
-      return InvalidArgument("non-indexed primitive has " + std::to_string(nv) +
-                             " vertices, not a multiple of 3");
+      return InvalidArgument("non-indexed primitive has " + std::to_string(nv) + " vertices, not a multiple of 3");
     }
   } else {
-    if (p.indices.size() % 3 != 0) {
-      return InvalidArgument(std::to_string(p.indices.size()) + " indices, not a multiple of 3");
-    }
-    for (size_t i = 0; i < p.indices.size(); ++i) {
-      if (p.indices[i] >= nv) {
-        return OutOfRange("index " + std::to_string(i) + " is " + std::to_string(p.indices[i]) + ", past the " +
-                          std::to_string(nv) + " vertices");
-      }
-    }
-    // 16-bit when every index fits below the primitive-restart value 65535.
-    if (nv <= 65535) {
-      std::vector<uint16_t> idx(p.indices.begin(), p.indices.end());
-      out->indices = buffer->Add(idx.data(), idx.size() * sizeof(uint16_t), TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT,
-                                 TINYGLTF_TYPE_SCALAR, idx.size(), TINYGLTF_TARGET_ELEMENT_ARRAY_BUFFER);
-    } else {
-      out->indices = buffer->Add(p.indices.data(), p.indices.size() * sizeof(uint32_t),
-                                 TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT, TINYGLTF_TYPE_SCALAR, p.indices.size(),
-                                 TINYGLTF_TARGET_ELEMENT_ARRAY_BUFFER);
-    }
+    RIGSOLVE_RETURN_IF_ERROR(io_internal::EncodeIndices(p.indices, nv, &data));
+    out->indices = buffer->Add(data);
   }
 
   if (skeleton == nullptr) return Status::Ok();  // a static mesh: weights, if any, are not written
-  const SkinWeights& w = p.weights;
-  if (w.influences == 0 && w.weights.empty()) return InvalidArgument("skinned primitive has no weights");
-  RIGSOLVE_RETURN_IF_ERROR(w.Validate(skeleton->num_joints()).WithContext("weights"));
-  if (w.num_vertices() != num_vertices) {
-    return InvalidArgument("weights have " + std::to_string(w.num_vertices()) + " vertices, positions " +
-                           std::to_string(num_vertices));
-  }
-  const int k = 4 * influence_sets;
-  std::vector<uint16_t> joints(nv * k);
-  std::vector<float> weights(nv * k);
-  std::vector<std::pair<uint16_t, double>> scratch;
-  for (size_t v = 0; v < nv; ++v) {
-    RIGSOLVE_RETURN_IF_ERROR(PackVertexWeights(w, static_cast<int>(v), k, &scratch, &joints[v * k], &weights[v * k])
-                                 .WithContext("weights"));
-  }
-  // Set n holds influences 4n .. 4n + 3 of every vertex.
-  std::vector<uint16_t> set_joints(nv * 4);
-  std::vector<float> set_weights(nv * 4);
+  std::vector<AccessorData> joints, weights;
+  RIGSOLVE_RETURN_IF_ERROR(io_internal::EncodeWeights(p.weights, num_vertices, skeleton->num_joints(), influence_sets,
+                                                      {}, &joints, &weights));
   for (int set = 0; set < influence_sets; ++set) {
-    for (size_t v = 0; v < nv; ++v) {
-      for (int c = 0; c < 4; ++c) {
-        set_joints[v * 4 + c] = joints[v * k + set * 4 + c];
-        set_weights[v * 4 + c] = weights[v * k + set * 4 + c];
-      }
-    }
-    const std::string n = std::to_string(set);
-    out->attributes["JOINTS_" + n] =
-        buffer->Add(set_joints.data(), set_joints.size() * sizeof(uint16_t), TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT,
-                    TINYGLTF_TYPE_VEC4, nv, TINYGLTF_TARGET_ARRAY_BUFFER);
-    out->attributes["WEIGHTS_" + n] =
-        buffer->Add(set_weights.data(), set_weights.size() * sizeof(float), TINYGLTF_COMPONENT_TYPE_FLOAT,
-                    TINYGLTF_TYPE_VEC4, nv, TINYGLTF_TARGET_ARRAY_BUFFER);
+    out->attributes["JOINTS_" + std::to_string(set)] = buffer->Add(joints[set]);
+    out->attributes["WEIGHTS_" + std::to_string(set)] = buffer->Add(weights[set]);
   }
   return Status::Ok();
 }
@@ -394,44 +232,6 @@ Status WriteMesh(const Mesh& mesh, const GltfDocument& document, int influence_s
   return Status::Ok();
 }
 
-// Key times as floats: strictly increasing and non-negative after rounding, as glTF requires.
-Status ChannelTimes(const AnimationChannel& c, std::vector<float>* out) {
-  out->resize(c.times.size());
-  for (size_t k = 0; k < c.times.size(); ++k) {
-    if (!ToFloat(c.times[k], &(*out)[k])) return InvalidArgument("key time " + std::to_string(k) + " is past float range");
-    if ((*out)[k] < 0) return InvalidArgument("key time " + std::to_string(k) + " is negative (glTF times are >= 0)");
-    if (k > 0 && !((*out)[k] > (*out)[k - 1])) {
-      return InvalidArgument("key times " + std::to_string(k - 1) + " and " + std::to_string(k) +
-                             " are equal once rounded to float");
-    }
-  }
-  return Status::Ok();
-}
-
-// Key values as floats (VEC3 or VEC4). Rotation values (not CUBICSPLINE tangents) that are not unit to
-// float precision are normalised, since glTF requires unit quaternions; unit ones are kept bit-exact.
-Status ChannelValues(const AnimationChannel& c, std::vector<float>* out) {
-  const bool rotation = c.path == ChannelPath::kRotation;
-  const bool cubic = c.interpolation == Interpolation::kCubicSpline;
-  const int width = rotation ? 4 : 3;
-  out->resize(c.values.size() * width);
-  for (size_t k = 0; k < c.values.size(); ++k) {
-    Eigen::Vector4d v = c.values[k];
-    const bool is_value = !cubic || k % 3 == 1;
-    if (rotation && is_value) {
-      const double norm = v.norm();
-      if (!(norm > 1e-12)) return InvalidArgument("rotation key " + std::to_string(k) + " is a zero quaternion");
-      if (std::abs(norm - 1) > 1e-6) v /= norm;
-    }
-    for (int i = 0; i < width; ++i) {
-      if (!ToFloat(v[i], &(*out)[k * width + i])) {
-        return InvalidArgument("key value " + std::to_string(k) + " is past float range");
-      }
-    }
-  }
-  return Status::Ok();
-}
-
 Status WriteAnimation(const Animation& animation, const GltfDocument& document,
                       const std::vector<SkinNodes>& skin_nodes, tinygltf::Model* model, BufferBuilder* buffer) {
   RIGSOLVE_RETURN_IF_ERROR(animation.Validate());
@@ -457,7 +257,7 @@ Status WriteAnimation(const Animation& animation, const GltfDocument& document,
 
   tinygltf::Animation out;
   out.name = animation.name;
-  std::map<std::vector<float>, int> input_of_times;  // shared key-time accessors
+  std::vector<std::pair<std::vector<uint8_t>, int>> input_of_times;  // shared key-time accessors
   std::map<size_t, int> sampler_of_channel;          // one sampler per source channel, shared by skins
   for (const auto& key : order) {
     const size_t i = channel_of_target[key];
@@ -465,28 +265,14 @@ Status WriteAnimation(const Animation& animation, const GltfDocument& document,
     auto it = sampler_of_channel.find(i);
     if (it == sampler_of_channel.end()) {
       const std::string where = "channel " + std::to_string(i) + " (" + ChannelPathName(c.path) + ")";
-      std::vector<float> times, values;
-      RIGSOLVE_RETURN_IF_ERROR(ChannelTimes(c, &times).WithContext(where));
-      RIGSOLVE_RETURN_IF_ERROR(ChannelValues(c, &values).WithContext(where));
+      AccessorData times, values;
+      Interpolation interpolation;
+      RIGSOLVE_RETURN_IF_ERROR(io_internal::EncodeChannel(c, &times, &values, &interpolation).WithContext(where));
       tinygltf::AnimationSampler sampler;
-      auto t = input_of_times.find(times);
-      if (t == input_of_times.end()) {
-        const int input = buffer->Add(times.data(), times.size() * sizeof(float), TINYGLTF_COMPONENT_TYPE_FLOAT,
-                                      TINYGLTF_TYPE_SCALAR, times.size(), 0, {times.front()}, {times.back()});
-        t = input_of_times.emplace(std::move(times), input).first;
-      }
+      auto t = std::find_if(input_of_times.begin(), input_of_times.end(), [&](const auto& e) { return e.first == times.bytes; });
+      if (t == input_of_times.end()) t = input_of_times.insert(t, {times.bytes, buffer->Add(times)});
       sampler.input = t->second;
-      const bool rotation = c.path == ChannelPath::kRotation;
-      const size_t width = rotation ? 4 : 3;
-      Interpolation interpolation = c.interpolation;
-      if (interpolation == Interpolation::kCubicSpline && c.times.size() == 1) {
-        // glTF wants two keys for CUBICSPLINE; one key is a constant either way, so write it as STEP.
-        values.erase(values.begin() + 2 * width, values.end());
-        values.erase(values.begin(), values.begin() + width);
-        interpolation = Interpolation::kStep;
-      }
-      sampler.output = buffer->Add(values.data(), values.size() * sizeof(float), TINYGLTF_COMPONENT_TYPE_FLOAT,
-                                   rotation ? TINYGLTF_TYPE_VEC4 : TINYGLTF_TYPE_VEC3, values.size() / width, 0);
+      sampler.output = buffer->Add(values);
       sampler.interpolation = InterpolationName(interpolation);
       out.samplers.push_back(std::move(sampler));
       it = sampler_of_channel.emplace(i, static_cast<int>(out.samplers.size()) - 1).first;
@@ -546,9 +332,8 @@ Status BuildModel(const GltfDocument& document, const GltfWriteOptions& options,
   return Status::Ok();
 }
 
-}  // namespace
-
-Result<std::vector<uint8_t>> WriteGlbToMemory(const GltfDocument& document, const GltfWriteOptions& options) {
+// A new file from the document's own parts (tinygltf's serialiser).
+Result<std::vector<uint8_t>> BuildGlb(const GltfDocument& document, const GltfWriteOptions& options) {
   tinygltf::Model model;
   RIGSOLVE_RETURN_IF_ERROR(BuildModel(document, options, &model));
   std::ostringstream stream(std::ios::out | std::ios::binary);
@@ -565,8 +350,33 @@ Result<std::vector<uint8_t>> WriteGlbToMemory(const GltfDocument& document, cons
   return std::vector<uint8_t>(s.begin(), s.end());
 }
 
-Status WriteGlb(const std::string& path, const GltfDocument& document, const GltfWriteOptions& options) {
-  Result<std::vector<uint8_t>> bytes = WriteGlbToMemory(document, options);
+}  // namespace
+
+Result<std::vector<uint8_t>> WriteGlbToMemory(const GltfDocument& document, const GltfWriteOptions& options,
+                                              GltfWriteSummary* summary) {
+  GltfWriteSummary local;
+  GltfWriteSummary& out = summary != nullptr ? *summary : local;
+  out = GltfWriteSummary{};
+  if (document.source != nullptr) {
+    const std::string why = io_internal::WhyNotEditable(document);
+    if (why.empty()) {
+      try {
+        return io_internal::EditGlb(document, options, &out);
+      } catch (const std::exception& e) {  // nlohmann's JSON layer (allocation, a malformed source value)
+        return Status(StatusCode::kInternal, std::string("glTF edit failed: ") + e.what());
+      }
+    }
+    std::string lost;
+    for (const Diagnostic& part : GltfUncarriedParts(document)) lost += (lost.empty() ? "" : ", ") + part.message;
+    out.losses.push_back({"SOURCE_NOT_EDITED", why + ": written as a new file from the document alone" +
+                                                   (lost.empty() ? std::string() : "; not carried: " + lost)});
+  }
+  return BuildGlb(document, options);
+}
+
+Status WriteGlb(const std::string& path, const GltfDocument& document, const GltfWriteOptions& options,
+                GltfWriteSummary* summary) {
+  Result<std::vector<uint8_t>> bytes = WriteGlbToMemory(document, options, summary);
   if (!bytes.ok()) return bytes.status().WithContext(path);
   return io_internal::WriteFileAtomically(
       path, std::string_view(reinterpret_cast<const char*>(bytes->data()), bytes->size()));

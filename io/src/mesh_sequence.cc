@@ -75,8 +75,28 @@ Result<std::vector<std::string>> ExpandFramePattern(const std::string& pattern) 
   return names;
 }
 
+Result<std::vector<std::string>> ExpandFrameList(const std::vector<std::string>& items) {
+  if (items.empty()) return InvalidArgument("no frames given");
+  if (items.size() == 1) return ExpandFramePattern(items[0]);
+  std::vector<std::string> files;
+  for (const std::string& item : items) {
+    Result<std::vector<std::string>> matched = ExpandFramePattern(item);
+    if (!matched.ok()) return matched.status();
+    files.insert(files.end(), matched->begin(), matched->end());
+  }
+  std::sort(files.begin(), files.end(), [](const std::string& a, const std::string& b) { return NaturalLess(a, b); });
+  const auto twice = std::adjacent_find(files.begin(), files.end());
+  if (twice != files.end()) return InvalidArgument(*twice + ": given twice as a frame");
+  return files;
+}
+
 Result<MeshSequence> ReadMeshSequence(const std::string& pattern, int expected_vertices, const ObjReadOptions& options) {
-  Result<std::vector<std::string>> files = ExpandFramePattern(pattern);
+  return ReadMeshSequence(std::vector<std::string>{pattern}, expected_vertices, options);
+}
+
+Result<MeshSequence> ReadMeshSequence(const std::vector<std::string>& frames, int expected_vertices,
+                                      const ObjReadOptions& options) {
+  Result<std::vector<std::string>> files = ExpandFrameList(frames);
   if (!files.ok()) return files.status();
   MeshSequence seq;
   seq.files = std::move(files).value();

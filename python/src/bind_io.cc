@@ -124,6 +124,7 @@ MeshPrimitive PrimitiveToCpp(const PyPrimitive& p, const std::string& where) {
     out.weights.weights.assign(wa.data(), wa.data() + wa.size());
   }
   out.influence_sets = p.influence_sets;
+  out.source_primitive = p.source_primitive;
   return out;
 }
 
@@ -144,6 +145,7 @@ PyPrimitive PrimitiveFromCpp(MeshPrimitive&& p) {
     out.joint_weights = py::none();
   }
   out.influence_sets = p.influence_sets;
+  out.source_primitive = p.source_primitive;
   return out;
 }
 
@@ -157,12 +159,15 @@ PyDocument DocumentFromCpp(GltfDocument&& doc) {
     ps.skeleton = std::make_shared<Skeleton>(std::move(s.skeleton));
     const py::ssize_t n = static_cast<py::ssize_t>(s.joint_of_slot.size());
     ps.joint_of_slot = AdoptArray<int32_t>(std::move(s.joint_of_slot), {n});
+    ps.source_skin = s.source_skin;
     out.skins.append(py::cast(std::move(ps)));
   }
   for (Mesh& m : doc.meshes) {
     PyMesh pm;
     pm.name = m.name;
     pm.skin = m.skin;
+    pm.source_node = m.source_node;
+    pm.source_mesh = m.source_mesh;
     for (MeshPrimitive& p : m.primitives) pm.primitives.append(py::cast(PrimitiveFromCpp(std::move(p))));
     out.meshes.append(py::cast(std::move(pm)));
   }
@@ -172,6 +177,7 @@ PyDocument DocumentFromCpp(GltfDocument&& doc) {
   }
   for (Diagnostic& d : doc.diagnostics) out.diagnostics.append(py::cast(PyDiagnostic{d.code, d.message}));
   out.num_static_meshes = doc.num_static_meshes;
+  out.source = std::move(doc.source);
   return out;
 }
 
@@ -189,6 +195,7 @@ GltfDocument DocumentToCpp(const PyDocument& doc) {
           Int64Array(s.joint_of_slot, where + ".joint_of_slot", {-1}, "(S,)");
       for (py::ssize_t k = 0; k < slots.size(); ++k) cs.joint_of_slot.push_back(static_cast<int>(slots.data()[k]));
     }
+    cs.source_skin = s.source_skin;
     out.skins.push_back(std::move(cs));
   }
   for (size_t i = 0; i < doc.meshes.size(); ++i) {
@@ -197,6 +204,8 @@ GltfDocument DocumentToCpp(const PyDocument& doc) {
     Mesh cm;
     cm.name = m.name;
     cm.skin = m.skin;
+    cm.source_node = m.source_node;
+    cm.source_mesh = m.source_mesh;
     for (size_t p = 0; p < m.primitives.size(); ++p) {
       const std::string pw = where + ".primitives[" + std::to_string(p) + "]";
       cm.primitives.push_back(PrimitiveToCpp(CastItem<PyPrimitive>(m.primitives[p], pw, "MeshPrimitive"), pw));
@@ -218,6 +227,7 @@ GltfDocument DocumentToCpp(const PyDocument& doc) {
     out.diagnostics.push_back({d.code, d.message});
   }
   out.num_static_meshes = doc.num_static_meshes;
+  out.source = doc.source;
   return out;
 }
 
@@ -261,16 +271,30 @@ GltfWriteOptions WriteOptions(int influence_sets, const std::string& generator) 
   return o;
 }
 
-void WriteFile(const py::object& path, const PyDocument& doc, int influence_sets, const std::string& generator) {
+// The writer's losses and repairs as Diagnostics, each also a UserWarning.
+py::list Losses(const GltfWriteSummary& summary) {
+  py::list out;
+  for (const std::vector<Diagnostic>* list : {&summary.losses, &summary.repairs}) {
+    for (const Diagnostic& d : *list) {
+      if (PyErr_WarnEx(PyExc_UserWarning, (d.code + ": " + d.message).c_str(), 2) != 0) throw py::error_already_set();
+      out.append(py::cast(PyDiagnostic{d.code, d.message}));
+    }
+  }
+  return out;
+}
+
+py::list WriteFile(const py::object& path, const PyDocument& doc, int influence_sets, const std::string& generator) {
   const std::string p = FsPath(path);
   const GltfDocument cpp = DocumentToCpp(doc);
   const GltfWriteOptions options = WriteOptions(influence_sets, generator);
   Status s;
+  GltfWriteSummary summary;
   {
     py::gil_scoped_release release;
-    s = WriteGlb(p, cpp, options);
+    s = WriteGlb(p, cpp, options, &summary);
   }
   ThrowIfError(s);
+  return Losses(summary);
 }
 
 py::bytes WriteBytes(const PyDocument& doc, int influence_sets, const std::string& generator) {
@@ -464,7 +488,7 @@ The lists are edited in place (doc.meshes.append(...)).
 )doc")
       .def(py::init([](const py::object& skins, const py::object& meshes, const py::object& animations,
                        const py::object& diagnostics) {
-             return PyDocument{NewList(skins), NewList(meshes), NewList(animations), NewList(diagnostics), 0};
+             return PyDocument{NewList(skins), NewList(meshes), NewList(animations), NewList(diagnostics), 0, nullptr};
            }),
            py::arg("skins") = py::none(), py::arg("meshes") = py::none(), py::arg("animations") = py::none(),
            py::arg("diagnostics") = py::none())
@@ -517,14 +541,23 @@ The GIL is released while the file is read and parsed.
         py::arg("influence_sets") = write_defaults.influence_sets, py::arg("generator") = write_defaults.generator,
         R"doc(
 Writes a document as a .glb that passes the Khronos validator (written to a temporary file beside
-`path`, then renamed into place).
+`path`, then renamed into place). A document from read_gltf is written by editing the file it was read
+from: materials, textures, UV sets, unskinned meshes, morph targets, cameras, lights, extensions and
+extras pass through as they were, and only what the document changed (weights, positions, normals,
+joint transforms, animations) is replaced. Meshes or skins the file did not have, or another vertex
+count, make it write a new file from the document alone: each kind of part lost is then returned and
+warned about (UserWarning).
 
 Args:
     path: a str or os.PathLike.
     document: a GltfDocument.
     influence_sets: JOINTS_n / WEIGHTS_n sets per vertex (1-16): the top 4 * influence_sets weights of
         each vertex, renormalised.
-    generator: the asset.generator string.
+    generator: the asset.generator string (new files only; an edited file keeps its own).
+
+Returns:
+    list[Diagnostic]: what of the source file could not be carried, and what the writer repaired
+        (weights not summing to one, written renormalised); empty when the file passed through whole.
 
 Raises:
     ValueError: invalid content (NaN, a skinned primitive without weights, a vertex whose weights are all

@@ -41,18 +41,21 @@ std::vector<Transform<double>> TrsToCpp(const py::object& translations, const py
 struct PyPrimitive {
   py::object positions, normals, faces, joint_indices, joint_weights;
   int influence_sets = 0;
+  int source_primitive = -1;  // which primitive of the file's glTF mesh (MeshPrimitive::source_primitive)
 };
 
 struct PyMesh {
   std::string name;
   int skin = -1;
   py::list primitives;
+  int source_node = -1, source_mesh = -1;  // Mesh::source_node / source_mesh
 };
 
 struct PySkin {
   std::string name;
   std::shared_ptr<Skeleton> skeleton;
   py::object joint_of_slot;  // (S,) int32
+  int source_skin = -1;      // Skin::source_skin
 };
 
 struct PyDiagnostic {
@@ -62,6 +65,7 @@ struct PyDiagnostic {
 struct PyDocument {
   py::list skins, meshes, animations, diagnostics;
   int num_static_meshes = 0;
+  std::shared_ptr<const GltfSource> source;  // the file read (GltfDocument::source): write_glb edits it
 };
 
 // Setters' canonicalisation, shared with the constructors (ValueError / TypeError on bad input).

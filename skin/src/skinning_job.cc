@@ -234,6 +234,12 @@ SkinningIsa BestIsa() {
   return best;
 }
 
+constexpr KernelTable kKernelsBaseline{{&kKernelsBaselineLbs, &kKernelsBaselineDqs, &kKernelsBaselineCor, &kKernelsBaselineBlend}};
+#if defined(RIGSOLVE_SKIN_X86_KERNELS)
+constexpr KernelTable kKernelsAvx2{{&kKernelsAvx2Lbs, &kKernelsAvx2Dqs, &kKernelsAvx2Cor, &kKernelsAvx2Blend}};
+constexpr KernelTable kKernelsAvx512{{&kKernelsAvx512Lbs, &kKernelsAvx512Dqs, &kKernelsAvx512Cor, &kKernelsAvx512Blend}};
+#endif
+
 const KernelTable& Table(SkinningIsa isa) {
   switch (isa) {
 #if defined(RIGSOLVE_SKIN_X86_KERNELS)
@@ -358,10 +364,11 @@ internal::KernelArgs<T> MakeArgs(const SkinningJob<T>& job) {
 
 template <typename T>
 internal::KernelFn<T> PickKernel(const internal::KernelTable& table, SkinningMethod method, bool normals, int k) {
+  const internal::MethodKernels& kernels = *table.method[static_cast<int>(method)];
   if constexpr (std::is_same_v<T, float>) {
-    return table.f[static_cast<int>(method)][normals ? 1 : 0][k - 1];
+    return kernels.f[normals ? 1 : 0][k - 1];
   } else {
-    return table.d[static_cast<int>(method)][normals ? 1 : 0][k - 1];
+    return kernels.d[normals ? 1 : 0][k - 1];
   }
 }
 

@@ -1,7 +1,7 @@
 // Internal: the batch skinning kernels' calling convention and the per-ISA kernel tables.
 //
 // The kernels live in skinning_kernels_impl.h, compiled once per instruction set (baseline x86-64,
-// AVX2+FMA, AVX-512) in its own translation unit under its own `#pragma GCC target`. Each unit keeps its code in an
+// AVX2+FMA, AVX-512) and method, each in its own translation unit under its own `#pragma GCC target`. Each unit keeps its code in an
 // anonymous namespace and includes no Eigen or other header-only library, so that no inline function
 // compiled for AVX2/AVX-512 can be merged (by the linker's COMDAT folding) into code that runs on a
 // baseline CPU. Only the tables below have external linkage.
@@ -44,15 +44,25 @@ using KernelFn = void (*)(const KernelArgs<T>&);
 inline constexpr int kNumKernelMethods = 4;  // SkinningMethod's order: lbs, dqs, cor, blend
 inline constexpr int kKernelMaxK = 8;
 
-struct KernelTable {
-  // [method][with normals][k - 1]
-  KernelFn<float> f[kNumKernelMethods][2][kKernelMaxK];
-  KernelFn<double> d[kNumKernelMethods][2][kKernelMaxK];
+// One method's kernels for one instruction set: [with normals][k - 1].
+struct MethodKernels {
+  KernelFn<float> f[2][kKernelMaxK];
+  KernelFn<double> d[2][kKernelMaxK];
 };
 
-// Defined in skinning_kernels_baseline.cc, _avx2.cc and _avx512.cc (the last two only on x86-64).
-extern const KernelTable kKernelsBaseline;
-extern const KernelTable kKernelsAvx2;
-extern const KernelTable kKernelsAvx512;
+// An instruction set's kernels, SkinningMethod's order.
+struct KernelTable {
+  const MethodKernels* method[kNumKernelMethods];
+};
+
+// Each defined in its own unit: skinning_kernels_<isa>.cc compiled once per method (skin/CMakeLists.txt
+// generates the 4 x 3 units, so that they build in parallel; one unit per instruction set took minutes).
+// The AVX2 and AVX-512 ones exist on x86-64 only.
+#define RIGSOLVE_DECLARE_KERNELS(isa) \
+  extern const MethodKernels kKernels##isa##Lbs, kKernels##isa##Dqs, kKernels##isa##Cor, kKernels##isa##Blend;
+RIGSOLVE_DECLARE_KERNELS(Baseline)
+RIGSOLVE_DECLARE_KERNELS(Avx2)
+RIGSOLVE_DECLARE_KERNELS(Avx512)
+#undef RIGSOLVE_DECLARE_KERNELS
 
 }  // namespace rigsolve::internal

@@ -10,7 +10,9 @@
 #pragma GCC target("avx2,fma")
 #endif
 #define RIGSOLVE_KERNEL_VECTOR_BYTES 32
-#define RIGSOLVE_KERNEL_TABLE kKernelsAvx2
+#if !defined(RIGSOLVE_KERNEL_METHOD) || !defined(RIGSOLVE_KERNEL_TABLE)
+#error "compile the units skin/CMakeLists.txt generates (one per method), not this file"
+#endif
 #include "skinning_kernels_impl.h"
 #if defined(__clang__)
 #pragma clang attribute pop

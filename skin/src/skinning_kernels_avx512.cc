@@ -9,7 +9,9 @@
 #pragma GCC target("avx512f,avx512vl,avx512bw,avx512dq,fma,prefer-vector-width=512")
 #endif
 #define RIGSOLVE_KERNEL_VECTOR_BYTES 64
-#define RIGSOLVE_KERNEL_TABLE kKernelsAvx512
+#if !defined(RIGSOLVE_KERNEL_METHOD) || !defined(RIGSOLVE_KERNEL_TABLE)
+#error "compile the units skin/CMakeLists.txt generates (one per method), not this file"
+#endif
 #include "skinning_kernels_impl.h"
 #if defined(__clang__)
 #pragma clang attribute pop

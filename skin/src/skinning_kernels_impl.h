@@ -1,6 +1,8 @@
-// Internal: the batch skinning kernels, written once and compiled per instruction set. Include only from
-// a skinning_kernels_<isa>.cc that defines RIGSOLVE_KERNEL_TABLE (the table's name) and
-// RIGSOLVE_KERNEL_VECTOR_BYTES (its native vector width: 16, 32 or 64) first.
+// Internal: the batch skinning kernels, written once and compiled per instruction set and method.
+// Include only from a skinning_kernels_<isa>.cc that defines RIGSOLVE_KERNEL_VECTOR_BYTES (its native
+// vector width: 16, 32 or 64) first, compiled from a unit that skin/CMakeLists.txt generates with
+// RIGSOLVE_KERNEL_METHOD (0 LBS, 1 DQS, 2 CoR, 3 blend) and RIGSOLVE_KERNEL_TABLE (the MethodKernels
+// object's name) defined.
 //
 // Shape of every kernel: the range is cut into blocks of kSkinningBlock vertices. Per block,
 //   0. prefetch: the streams of the block 4 blocks ahead (inputs, and the outputs for writing);
@@ -1108,28 +1110,18 @@ constexpr void FillK(KernelFn<T> (&row)[kKernelMaxK]) {
   row[7] = &Skin<T, kMethod, kNormals, 8>;
 }
 
-template <typename T>
-constexpr void FillMethods(KernelFn<T> (&t)[kNumKernelMethods][2][kKernelMaxK]) {
-  FillK<T, kLbs, false>(t[kLbs][0]);
-  FillK<T, kLbs, true>(t[kLbs][1]);
-  FillK<T, kDqs, false>(t[kDqs][0]);
-  FillK<T, kDqs, true>(t[kDqs][1]);
-  FillK<T, kCor, false>(t[kCor][0]);
-  FillK<T, kCor, true>(t[kCor][1]);
-  FillK<T, kBlend, false>(t[kBlend][0]);
-  FillK<T, kBlend, true>(t[kBlend][1]);
-}
-
-constexpr KernelTable MakeTable() {
-  KernelTable t{};
-  FillMethods<float>(t.f);
-  FillMethods<double>(t.d);
+constexpr MethodKernels MakeTable() {
+  MethodKernels t{};
+  FillK<float, RIGSOLVE_KERNEL_METHOD, false>(t.f[0]);
+  FillK<float, RIGSOLVE_KERNEL_METHOD, true>(t.f[1]);
+  FillK<double, RIGSOLVE_KERNEL_METHOD, false>(t.d[0]);
+  FillK<double, RIGSOLVE_KERNEL_METHOD, true>(t.d[1]);
   return t;
 }
 
 }  // namespace
 
-extern const KernelTable RIGSOLVE_KERNEL_TABLE;
-constexpr KernelTable RIGSOLVE_KERNEL_TABLE = MakeTable();
+extern const MethodKernels RIGSOLVE_KERNEL_TABLE;
+constexpr MethodKernels RIGSOLVE_KERNEL_TABLE = MakeTable();
 
 }  // namespace rigsolve::internal

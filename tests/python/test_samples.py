@@ -57,7 +57,13 @@ def test_sample(name, gltf_samples, out_dir):
 
     # Written back and read again: the same posed mesh.
     written = out_dir / f"python_{name}.glb"
-    rigsolve.write_glb(written, doc)
+    if name == "RiggedFigure":
+        # Its weights break glTF's sum-to-one rule: written renormalised, with a warning and a diagnostic.
+        with pytest.warns(UserWarning, match="WEIGHTS_RENORMALISED"):
+            notes = rigsolve.write_glb(written, doc)
+        assert [d.code for d in notes] == ["WEIGHTS_RENORMALISED"]
+    else:
+        assert rigsolve.write_glb(written, doc) == []
     back = rigsolve.read_gltf(written)
     b_skel = back.skins[0].skeleton
     b_prim = back.meshes[0].primitives[0]

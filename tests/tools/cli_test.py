@@ -265,8 +265,9 @@ def main():
     c.check("demo again leaves no .tmp. files", not tmp_leftovers(demo_dir), str(tmp_leftovers(demo_dir)))
     missing_parent = os.path.join(out, "bad", "no_such_parent", "demo")
     r = run(B, "demo", "--out-dir", missing_parent)
-    bad_input("demo into a folder whose parent is missing -> exit 1", r, [missing_parent, "no_such_parent"],
-              lambda: (not os.path.exists(os.path.dirname(missing_parent)), "the missing parent was created"))
+    # The README's default (out/demo) has no parent in a fresh clone: demo makes its folder with its parents.
+    c.check("demo into a folder whose parent is missing makes both and exits 0",
+            r.rc == 0 and os.path.isfile(os.path.join(missing_parent, "character.glb")), r.describe())
 
     if character is None or not os.path.isfile(character):
         c.check("demo character available for the remaining checks", False, "no character .glb; stopping")
@@ -500,13 +501,14 @@ def main():
         anim_name = None
     if posed:
         # The reader skips meshes without a skin (it only counts them), so a posed file reads as
-        # static_meshes; its vertices are checked from the GLB itself.
+        # static_meshes (its skeleton stays, posed, with no mesh bound); its vertices are checked from
+        # the GLB itself.
         r = run(B, "info", "--json", posed)
         try:
             pj = json.loads(r.out)
-            c.check("info on demo's posed.glb: exits 0, one static mesh, no skins",
-                    r.rc == 0 and pj["static_meshes"] >= 1 and pj["skins"] == [] and pj["meshes"] == [],
-                    f"static_meshes {pj.get('static_meshes')}, skins {len(pj.get('skins', []))}")
+            c.check("info on demo's posed.glb: exits 0, one static mesh, no skinned mesh",
+                    r.rc == 0 and pj["static_meshes"] >= 1 and pj["meshes"] == [],
+                    f"static_meshes {pj.get('static_meshes')}, meshes {len(pj.get('meshes', []))}")
         except (ValueError, KeyError, TypeError) as e:
             c.check("info on demo's posed.glb", False, f"{e}; " + r.describe())
         try:

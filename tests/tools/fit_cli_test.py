@@ -188,8 +188,8 @@ def main():
     bad("fit-weights: wrong vertex count", "vertices", "fit-weights", model, "--frames", os.path.join(wrong, "*.obj"), "-o", os.path.join(out, "x.glb"))
     bad("fit-weights: missing frames", "no file matches", "fit-weights", model, "--frames", os.path.join(frames_dir, "nomatch_*.obj"), "-o", os.path.join(out, "x.glb"))
     noskin = os.path.join(out, "noskin.glb")
-    run(args.rigsolve, "pose", model, "--time", "0", "-o", noskin)  # a posed, static copy
-    bad("fit-weights: model without skin", "no skin", "fit-weights", noskin, "--frames", os.path.join(frames_dir, "*.obj"), "-o", os.path.join(out, "x.glb"))
+    run(args.rigsolve, "pose", model, "--time", "0", "-o", noskin)  # a posed, static copy (its skeleton kept)
+    bad("fit-weights: model without skinned mesh", "no mesh is bound to skin", "fit-weights", noskin, "--frames", os.path.join(frames_dir, "*.obj"), "-o", os.path.join(out, "x.glb"))
     bad("decompose: wrong vertex count", "vertices", "decompose", "--rest", frames[0], "--frames", os.path.join(wrong, "*.obj"), "--bones", "3", "-o", os.path.join(out, "x.glb"))
     bad("decompose: more bones than vertices", "more than", "decompose", "--rest", os.path.join(wrong, "a.obj"), "--frames", os.path.join(wrong, "*.obj"), "--bones", "5", "-o", os.path.join(out, "x.glb"))
     copy = os.path.join(out, "model_copy.glb")

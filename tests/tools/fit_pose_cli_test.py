@@ -133,7 +133,7 @@ def main():
     fails("wrong vertex count", [model, "--frames", short, "-o", os.path.join(a.out, "x.glb")], "3273")
     fails("no frames", [model, "--frames", os.path.join(a.out, "none_*.obj"), "-o", os.path.join(a.out, "x.glb")],
           "no file matches")
-    fails("output must be .glb", [model, "--frames", pattern, "-o", os.path.join(a.out, "x.obj")], "must be a .glb")
+    fails("output must be .glb", [model, "--frames", pattern, "-o", os.path.join(a.out, "x.obj")], "must end in .glb")
     fails("bad robust loss", [model, "--frames", pattern, "--robust", "l1", "-o", os.path.join(a.out, "x.glb")],
           "robust loss 'l1'")
     bad_markers = os.path.join(a.out, "bad_markers.csv")

@@ -28,6 +28,45 @@ bool SameFile(const std::string& a, const std::string& b) {
 }
 }  // namespace
 
+Status CheckOutputPath(const std::string& path, const std::vector<std::string>& extensions,
+                       const std::vector<std::string>& inputs) {
+  if (path.empty()) return InvalidArgument("the output path is empty");
+  if (!extensions.empty()) {
+    const std::string ext = Extension(path);
+    bool known = false;
+    std::string names;
+    for (size_t i = 0; i < extensions.size(); ++i) {
+      known |= ext == extensions[i];
+      names += (i == 0 ? "" : i + 1 == extensions.size() ? " or " : ", ") + extensions[i];
+    }
+    if (!known) return InvalidArgument(path + ": the output must end in " + names);
+  }
+  struct stat st;
+  if (stat(path.c_str(), &st) == 0 && S_ISDIR(st.st_mode)) return InvalidArgument(path + ": is a folder, not a file");
+  for (const std::string& input : inputs) {
+    if (SameFile(path, input)) return InvalidArgument(path + ": refusing to overwrite the input file");
+  }
+  const size_t slash = path.find_last_of('/');
+  const std::string folder = slash == std::string::npos ? "." : slash == 0 ? "/" : path.substr(0, slash);
+  if (stat(folder.c_str(), &st) != 0) return NotFound(path + ": the folder " + folder + " does not exist");
+  if (!S_ISDIR(st.st_mode)) return InvalidArgument(path + ": " + folder + " is not a folder");
+  if (access(folder.c_str(), W_OK) != 0) return IoError(path + ": the folder " + folder + " is not writable");
+  return Status::Ok();
+}
+
+Status MakeFolders(const std::string& folder) {
+  for (size_t at = 1; at <= folder.size(); ++at) {
+    if (at != folder.size() && folder[at] != '/') continue;
+    const std::string prefix = folder.substr(0, at);
+    if (mkdir(prefix.c_str(), 0755) != 0 && errno != EEXIST) {
+      return IoError(prefix + ": cannot create folder: " + std::strerror(errno));
+    }
+  }
+  struct stat st;
+  if (stat(folder.c_str(), &st) != 0 || !S_ISDIR(st.st_mode)) return IoError(folder + ": is not a folder");
+  return Status::Ok();
+}
+
 Status WriteFileAtomically(const std::string& path, const std::vector<std::string>& inputs,
                            const std::function<Status(const std::string& temp_path)>& write) {
   for (const std::string& input : inputs) {
@@ -46,6 +85,26 @@ Status WriteFileAtomically(const std::string& path, const std::vector<std::strin
     s = Status(s.code(), message);
   }
   return s;
+}
+
+Status WriteGlbOutput(const std::string& path, const std::vector<std::string>& inputs, const GltfDocument& doc,
+                      const GltfWriteOptions& options, std::vector<Diagnostic>* losses) {
+  GltfWriteSummary summary;
+  RIGSOLVE_RETURN_IF_ERROR(
+      WriteFileAtomically(path, inputs, [&](const std::string& temp) { return WriteGlb(temp, doc, options, &summary); }));
+  for (const Diagnostic& loss : summary.losses) Warn(path + ": " + loss.message);
+  for (const Diagnostic& repair : summary.repairs) Warn(path + ": " + repair.message);
+  if (losses != nullptr) *losses = std::move(summary.losses);
+  return Status::Ok();
+}
+
+std::vector<Diagnostic> WarnUncarried(const std::string& output, const GltfDocument& source, const std::string& what) {
+  std::vector<Diagnostic> parts = GltfUncarriedParts(source);
+  for (Diagnostic& part : parts) {
+    part.message = "not carried (" + what + "): " + part.message;
+    Warn(output + ": " + part.message);
+  }
+  return parts;
 }
 
 Result<double> ParseTime(const std::string& text) {

@@ -5,6 +5,7 @@
 #include <string>
 #include <vector>
 
+#include "rigsolve/io/gltf.h"
 #include "rigsolve/rig/status.h"
 #include "rigsolve/rig/types.h"
 
@@ -18,6 +19,25 @@ void Warn(const std::string& message);
 // failure never leaves a half-written output. Refuses to overwrite any of `inputs` (same file on disk).
 Status WriteFileAtomically(const std::string& path, const std::vector<std::string>& inputs,
                            const std::function<Status(const std::string& temp_path)>& write);
+
+// Checks, before any work starts, that `path` can be written as an output: not empty, one of
+// `extensions` (lower case with the dot, e.g. {".glb"}; empty: any), not a folder, in a folder that
+// exists and can be written, and not the same file as any of `inputs`. The message names the path.
+Status CheckOutputPath(const std::string& path, const std::vector<std::string>& extensions,
+                       const std::vector<std::string>& inputs = {});
+
+// Creates `folder` and any missing parents (mkdir -p); fails naming the first one that cannot be made.
+Status MakeFolders(const std::string& folder);
+
+// Writes `doc` as a .glb at `path` atomically (WriteFileAtomically, WriteGlb: a document read from a
+// file is written by editing it) and prints one warning line per kind of loss the writer reports; the
+// losses are also returned in `losses` (for --report) when not null.
+Status WriteGlbOutput(const std::string& path, const std::vector<std::string>& inputs, const GltfDocument& doc,
+                      const GltfWriteOptions& options, std::vector<Diagnostic>* losses = nullptr);
+
+// One warning line per kind of part of `source` (read from `file`) that an output without them does
+// not carry (`what`: e.g. "OBJ holds positions and triangles only"); returned as well.
+std::vector<Diagnostic> WarnUncarried(const std::string& output, const GltfDocument& source, const std::string& what);
 
 // "1.5" -> 1.5; fails on anything that is not one finite number.
 Result<double> ParseTime(const std::string& text);

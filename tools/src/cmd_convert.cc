@@ -1,4 +1,5 @@
-// rigsolve convert IN OUT.glb: read and write back through rigsolve's own types.
+// rigsolve convert IN OUT.glb: read and write back as one .glb (buffers and images embedded); everything
+// passes through as it was (WriteGlb edits the file read).
 #include <algorithm>
 
 #include "cli_util.h"
@@ -8,15 +9,14 @@
 namespace rigsolve::cli {
 
 int RunConvert(const ConvertOptions& options) {
-  if (Extension(options.output) != ".glb") return Fail(options.output + ": the output must be a .glb file");
+  if (Status s = CheckOutputPath(options.output, {".glb"}, {options.input}); !s.ok()) return Fail(s.message());
   Result<GltfDocument> doc = ReadGltf(options.input);
   if (!doc.ok()) return Fail(doc.status().message());
   GltfWriteOptions write;
   for (const Mesh& m : doc->meshes) {
     for (const MeshPrimitive& p : m.primitives) write.influence_sets = std::max(write.influence_sets, p.influence_sets);
   }
-  Status s = WriteFileAtomically(options.output, {options.input},
-                                 [&](const std::string& temp) { return WriteGlb(temp, *doc, write); });
+  Status s = WriteGlbOutput(options.output, {options.input}, *doc, write);
   if (!s.ok()) return Fail(s.message());
   return 0;
 }

@@ -22,7 +22,7 @@ namespace rigsolve::cli {
 
 int RunDecompose(const DecomposeOptions& options) {
   const auto start = std::chrono::steady_clock::now();
-  if (Extension(options.output) != ".glb") return Fail(options.output + ": the output must end in .glb");
+  if (Status s = CheckOutputs(options.output, options.report, {options.rest}); !s.ok()) return Fail(s.message());
   Result<ObjMesh> rest = ReadObj(options.rest);
   if (!rest.ok()) return Fail(rest.status().message());
   const int nv = static_cast<int>(rest->positions.rows());
@@ -31,6 +31,9 @@ int RunDecompose(const DecomposeOptions& options) {
   }
   Result<MeshSequence> seq = LoadFrames(options.frames, nv);
   if (!seq.ok()) return Fail(seq.status().message());
+  std::vector<std::string> inputs = seq->files;
+  inputs.push_back(options.rest);
+  if (Status s = CheckOutputs(options.output, options.report, inputs); !s.ok()) return Fail(s.message());  // an output among the frames
   const int nf = static_cast<int>(seq->frames.size());
   Result<SkinningMethod> method = ParseSkinningMethod(options.method);
   if (!method.ok()) return Fail(method.status().message());
@@ -80,8 +83,6 @@ int RunDecompose(const DecomposeOptions& options) {
   Result<GltfDocument> out = RiggedMeshDocument(result.skeleton, std::move(prim), times, result.poses, "decomposition");
   if (!out.ok()) return Fail(options.rest + ": " + out.status().message());
   const GltfWriteOptions write = AllInfluencesWriteOptions(*out);
-  std::vector<std::string> inputs = seq->files;
-  inputs.push_back(options.rest);
   if (Status s = WriteFileAtomically(options.output, inputs, [&](const std::string& temp) { return WriteGlb(temp, *out, write); }); !s.ok()) {
     return Fail(s.message());
   }

@@ -1,8 +1,4 @@
 // rigsolve demo: generate a skinned, animated character, pose it, and write both as .glb files.
-#include <sys/stat.h>
-
-#include <cerrno>
-#include <cstring>
 #include <iostream>
 
 #include "cli_util.h"
@@ -13,9 +9,9 @@
 namespace rigsolve::cli {
 
 int RunDemo(const DemoOptions& options) {
-  if (mkdir(options.out_dir.c_str(), 0755) != 0 && errno != EEXIST) {
-    return Fail(options.out_dir + ": cannot create folder: " + std::strerror(errno));
-  }
+  // The demo's folder is made with its parents: the README's default (out/demo) lies in a folder that a
+  // fresh clone does not have.
+  if (Status s = MakeFolders(options.out_dir); !s.ok()) return Fail(s.message());
   Result<GltfDocument> doc = MakeSampleCharacter();
   if (!doc.ok()) return Fail("sample character: " + doc.status().message());
   const std::string character = options.out_dir + "/character.glb";
@@ -33,7 +29,9 @@ int RunDemo(const DemoOptions& options) {
   if (!posed.ok()) return Fail(posed.status().message());
 
   const std::string posed_path = options.out_dir + "/posed.glb";
-  s = WriteFileAtomically(posed_path, {}, [&](const std::string& temp) { return WriteGlb(temp, PosedDocument(*loaded, *posed)); });
+  Result<GltfDocument> baked = PosedDocument(*loaded, *posed);
+  if (!baked.ok()) return Fail(baked.status().message());
+  s = WriteGlbOutput(posed_path, {}, *baked, {});
   if (!s.ok()) return Fail(s.message());
 
   const Skeleton& skeleton = loaded->skins.at(0).skeleton;

@@ -126,7 +126,7 @@ nlohmann::json FrameJson(const PoseFitFrameReport& f, const std::string& source)
 }  // namespace
 
 int RunFitPose(const FitPoseOptions& options) {
-  if (Extension(options.output) != ".glb") return Fail(options.output + ": the output must be a .glb file");
+  if (Status s = CheckOutputs(options.output, options.report, {options.file, options.markers}); !s.ok()) return Fail(s.message());
   Result<RobustLoss> loss = ParseRobustLoss(options.robust);
   if (!loss.ok()) return Fail(loss.status().message());
   Result<FitModel> model = LoadFitModel(options.file);
@@ -143,17 +143,20 @@ int RunFitPose(const FitPoseOptions& options) {
     frames = std::move(seq->frames);
     sources = seq->files;
   } else {
+    if (options.frames.size() != 1) return Fail("--frames with --markers names one O.csv file, got " + std::to_string(options.frames.size()));
+    const std::string& observations = options.frames[0];
     Result<std::vector<Marker>> m = ReadMarkers(options.markers, skeleton, nv);
     if (!m.ok()) return Fail(m.status().message());
     markers = std::move(*m);
-    Result<std::vector<Points3d>> obs = ReadObservations(options.frames, markers);
+    Result<std::vector<Points3d>> obs = ReadObservations(observations, markers);
     if (!obs.ok()) return Fail(obs.status().message());
     frames = std::move(*obs);
-    for (size_t f = 0; f < frames.size(); ++f) sources.push_back(options.frames + "#" + std::to_string(f));
+    for (size_t f = 0; f < frames.size(); ++f) sources.push_back(observations + "#" + std::to_string(f));
     inputs.push_back(options.markers);
     std::printf("markers: %zu, %zu frames\n", markers.size(), frames.size());
   }
   inputs.insert(inputs.end(), sources.begin(), sources.end());
+  if (Status s = CheckOutputs(options.output, options.report, inputs); !s.ok()) return Fail(s.message());  // an output among the frames
 
   Result<IkRig> rig = InvalidArgument("");
   PoseFitOptions fit;
@@ -200,10 +203,14 @@ int RunFitPose(const FitPoseOptions& options) {
   for (int f = 0; f < nf; ++f) times[f] = f / options.fps;
   Result<Animation> animation = AnimationFromPoses(skeleton, times, poses, "fit-pose");
   if (!animation.ok()) return Fail(options.file + ": " + animation.status().message());
+  // The fitted animation goes first (the one `rigsolve pose` plays by default), the file's own follow;
+  // a `fit-pose` animation from an earlier run is replaced.
   GltfDocument out = model->doc;
-  out.animations.assign(1, std::move(*animation));
+  std::erase_if(out.animations, [](const Animation& a) { return a.name == "fit-pose"; });
+  out.animations.insert(out.animations.begin(), std::move(*animation));
   const GltfWriteOptions write = AllInfluencesWriteOptions(out);
-  if (Status s = WriteFileAtomically(options.output, inputs, [&](const std::string& temp) { return WriteGlb(temp, out, write); }); !s.ok()) {
+  std::vector<Diagnostic> losses;
+  if (Status s = WriteGlbOutput(options.output, inputs, out, write, &losses); !s.ok()) {
     return Fail(s.message());
   }
   if (!options.report.empty()) {
@@ -213,6 +220,7 @@ int RunFitPose(const FitPoseOptions& options) {
                            {"observations", fitter->num_observations()}, {"parameters_per_frame", fitter->num_params()}};
     json["frames"] = nlohmann::json::array();
     for (int f = 0; f < nf; ++f) json["frames"].push_back(FrameJson(report.frames[f], sources[f]));
+    json["output_losses"] = LossesJson(losses);
     if (Status s = WriteJsonReport(options.report, inputs, json); !s.ok()) return Fail(s.message());
   }
   return 0;

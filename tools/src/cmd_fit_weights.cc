@@ -19,12 +19,13 @@
 #include "rigsolve/fitting/weight_fit.h"
 #include "rigsolve/io/gltf_rigged_mesh.h"
 #include "rigsolve/rig/fk.h"
+#include "rigsolve/skin/weight_init.h"
 
 namespace rigsolve::cli {
 
 int RunFitWeights(const FitWeightsOptions& options) {
   const auto start = std::chrono::steady_clock::now();
-  if (Extension(options.output) != ".glb") return Fail(options.output + ": the output must end in .glb");
+  if (Status s = CheckOutputs(options.output, options.report, {options.file}); !s.ok()) return Fail(s.message());
   Result<FitModel> model = LoadFitModel(options.file);
   if (!model.ok()) return Fail(model.status().message());
   const Skeleton& skeleton = model->skeleton();
@@ -34,6 +35,9 @@ int RunFitWeights(const FitWeightsOptions& options) {
   const int nv = static_cast<int>(model->mesh.rest.rows());
   Result<MeshSequence> seq = LoadFrames(options.frames, nv);
   if (!seq.ok()) return Fail(seq.status().message());
+  std::vector<std::string> inputs = seq->files;
+  inputs.push_back(options.file);
+  if (Status s = CheckOutputs(options.output, options.report, inputs); !s.ok()) return Fail(s.message());  // an output among the frames
   const int nf = static_cast<int>(seq->frames.size());
   Result<SkinningMethod> method = ParseSkinningMethod(options.method);
   if (!method.ok()) return Fail(method.status().message());
@@ -54,6 +58,16 @@ int RunFitWeights(const FitWeightsOptions& options) {
   problem.frames = seq->frames;
   if (options.smooth > 0) problem.triangles = model->mesh.indices;
   problem.initial = &model->mesh.weights;  // the file's weights: a start, and report.rmse_before
+  // Weights only on the skin's own joints, not on the ancestors the reader adds to the skeleton: the
+  // file's skin keeps its joint list.
+  const Skin& skin = model->doc.skins[0];
+  std::vector<uint8_t> mask;
+  if (!skin.joint_of_slot.empty()) {
+    Result<std::vector<uint8_t>> m = JointMask(skeleton.num_joints(), skin.joint_of_slot);
+    if (!m.ok()) return Fail(options.file + ": skin '" + skin.name + "': " + m.status().message());
+    mask = std::move(*m);
+    problem.joint_mask = mask;
+  }
   WeightFitOptions fit;
   fit.method = *method;
   fit.max_influences = options.max_influences;
@@ -94,9 +108,8 @@ int RunFitWeights(const FitWeightsOptions& options) {
     if (options.error_colors) prim.colors = colors.middleRows(part.first_vertex, part.num_vertices);
   }
   const GltfWriteOptions write = AllInfluencesWriteOptions(out);
-  std::vector<std::string> inputs = seq->files;
-  inputs.push_back(options.file);
-  if (Status s = WriteFileAtomically(options.output, inputs, [&](const std::string& temp) { return WriteGlb(temp, out, write); }); !s.ok()) {
+  std::vector<Diagnostic> losses;
+  if (Status s = WriteGlbOutput(options.output, inputs, out, write, &losses); !s.ok()) {
     return Fail(s.message());
   }
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -122,6 +135,7 @@ int RunFitWeights(const FitWeightsOptions& options) {
                            {"compare_file_weights", compare_json},
                            {"timings", {{"fit_seconds", report.time_seconds}, {"total_seconds", seconds}}},
                            {"vertex_rmse", report.vertex_rmse}};
+    json["output_losses"] = LossesJson(losses);
     if (Status s = WriteJsonReport(options.report, inputs, json); !s.ok()) return Fail(s.message());
   }
   return 0;

@@ -134,6 +134,9 @@ int RunIk(const IkOptions& options) {
   if ((ccd || fabrik) && (options.restarts > 0 || options.ceres_problem)) {
     Warn("--restarts and --ceres-problem apply to --solver ceres only; ignored");
   }
+  if (Status s = CheckOutputPath(options.output, {".csv"}, {options.file, options.rig, options.problems}); !s.ok()) {
+    return Fail(s.message());
+  }
   Result<GltfDocument> doc = ReadGltf(options.file);
   if (!doc.ok()) return Fail(doc.status().message());
   if (doc->skins.empty()) return Fail(options.file + ": has no skin, so no skeleton to solve for");

@@ -10,7 +10,7 @@
 namespace rigsolve::cli {
 int RunPose(const PoseOptions& options) {
   const std::string ext = Extension(options.output);
-  if (ext != ".obj" && ext != ".glb") return Fail(options.output + ": the output must end in .obj or .glb");
+  if (Status s = CheckOutputPath(options.output, {".obj", ".glb"}, {options.file}); !s.ok()) return Fail(s.message());
   Result<GltfDocument> doc = ReadGltf(options.file);
   if (!doc.ok()) return Fail(doc.status().message());
   if (doc->meshes.empty()) return Fail(options.file + ": has no skinned mesh to pose");
@@ -48,6 +48,9 @@ int RunPose(const PoseOptions& options) {
   for (const Mesh& mesh : doc->meshes) {
     for (const MeshPrimitive& prim : mesh.primitives) corners.push_back(TriangleCorners(prim));
   }
+  // What an OBJ does not hold of the file: one warning per kind, before the frames. (A posed .glb is
+  // the file edited: the writer names what it could not carry.)
+  if (ext == ".obj") WarnUncarried(options.output, *doc, "OBJ holds the posed skinned positions and triangles only");
   for (size_t i = 0; i < times.size(); ++i) {
     Result<PosedPrimitives> posed = PoseAt(*posable, animation, times[i]);
     if (!posed.ok()) return Fail(options.file + ": " + posed.status().message());
@@ -55,7 +58,15 @@ int RunPose(const PoseOptions& options) {
     const std::string path = range ? FramePath(options.output, static_cast<int>(i)) : options.output;
     Status s = WriteFileAtomically(path, {options.file}, [&](const std::string& temp) {
       if (ext == ".obj") return WriteObj(temp, posed->positions, corners, obj_options);
-      return WriteGlb(temp, PosedDocument(*doc, *posed));
+      Result<GltfDocument> baked = PosedDocument(*doc, *posed);
+      if (!baked.ok()) return baked.status();
+      GltfWriteSummary summary;
+      RIGSOLVE_RETURN_IF_ERROR(WriteGlb(temp, *baked, {}, &summary));
+      if (i == 0) {
+        for (const Diagnostic& loss : summary.losses) Warn(path + ": " + loss.message);
+        for (const Diagnostic& repair : summary.repairs) Warn(path + ": " + repair.message);
+      }
+      return Status::Ok();
     });
     if (!s.ok()) return Fail(s.message());
   }

@@ -2,7 +2,8 @@
 //
 // Replaces the weights of every skinned mesh primitive with ones computed from its skin's skeleton at
 // bind time (skin/weight_init.h), targeting only the skin's joints (not the ancestors the reader adds),
-// and writes the document back as .glb with ceil(k / 4) JOINTS_n/WEIGHTS_n sets.
+// and writes the document back as .glb with ceil(k / 4) JOINTS_n/WEIGHTS_n sets; the rest of the file
+// passes through as it was.
 #include <cstdio>
 #include <numeric>
 #include <string>
@@ -16,7 +17,7 @@
 namespace rigsolve::cli {
 
 int RunSkinWeights(const SkinWeightsOptions& options) {
-  if (Extension(options.output) != ".glb") return Fail(options.output + ": the output must be a .glb file");
+  if (Status s = CheckOutputPath(options.output, {".glb"}, {options.file}); !s.ok()) return Fail(s.message());
   Result<WeightInitMethod> method = ParseWeightInitMethod(options.method);
   if (!method.ok()) return Fail(options.file + ": " + method.status().message());
   WeightInitOptions init;
@@ -70,8 +71,7 @@ int RunSkinWeights(const SkinWeightsOptions& options) {
 
   GltfWriteOptions write;
   write.influence_sets = (init.max_influences + 3) / 4;
-  Status s = WriteFileAtomically(options.output, {options.file},
-                                 [&](const std::string& temp) { return WriteGlb(temp, *doc, write); });
+  Status s = WriteGlbOutput(options.output, {options.file}, *doc, write);
   if (!s.ok()) return Fail(s.message());
   return 0;
 }

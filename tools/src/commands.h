@@ -4,6 +4,7 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 namespace rigsolve::cli {
 
@@ -60,7 +61,7 @@ int RunIk(const IkOptions& options);
 // rigsolve fit-pose (docs/fitting.md): skeleton poses from observed OBJ frames or markers.
 struct FitPoseOptions {
   std::string file;                 // MODEL.glb (one skin)
-  std::string frames;               // 'DIR/*.obj' (mesh frames), or with --markers: O.csv observations
+  std::vector<std::string> frames;  // 'DIR/*.obj' or files (mesh frames), or with --markers: O.csv observations
   std::string markers;              // M.csv marker set (docs/fitting.md); empty: mesh frames
   std::string method = "lbs";       // lbs | dqs
   double fps = 30;
@@ -81,7 +82,7 @@ int RunFitPose(const FitPoseOptions& options);
 // rigsolve fit-weights (docs/fitting.md): skinning weights from a skeleton's animation and OBJ frames.
 struct FitWeightsOptions {
   std::string file;                 // MODEL.glb: skeleton + animation whose frame i matches OBJ i at --fps
-  std::string frames;               // 'DIR/*.obj'
+  std::vector<std::string> frames;  // 'DIR/*.obj' or a list of files
   std::string animation;            // index or name; empty: the first
   std::string method = "lbs";       // lbs | dqs
   double fps = 30;
@@ -97,7 +98,7 @@ int RunFitWeights(const FitWeightsOptions& options);
 // rigsolve decompose (docs/fitting.md): bones, weights and a skeleton from a mesh sequence alone.
 struct DecomposeOptions {
   std::string rest;                 // REST.obj
-  std::string frames;               // 'DIR/*.obj'
+  std::vector<std::string> frames;  // 'DIR/*.obj' or a list of files
   int bones = 0;                    // > 0
   bool hierarchy = false;           // infer a joint tree and re-fit with it as a constraint
   std::string method = "lbs";       // lbs | dqs

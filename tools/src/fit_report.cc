@@ -29,10 +29,18 @@ Result<FitModel> LoadFitModel(const std::string& path) {
   return model;
 }
 
-Result<MeshSequence> LoadFrames(const std::string& pattern, int vertices) {
-  Result<MeshSequence> seq = ReadMeshSequence(pattern, vertices);
+Status CheckOutputs(const std::string& glb, const std::string& report, const std::vector<std::string>& inputs) {
+  RIGSOLVE_RETURN_IF_ERROR(CheckOutputPath(glb, {".glb"}, inputs));
+  if (report.empty()) return Status::Ok();
+  if (report == glb) return InvalidArgument(report + ": --report names the output .glb");
+  return CheckOutputPath(report, {}, inputs);
+}
+
+Result<MeshSequence> LoadFrames(const std::vector<std::string>& frames, int vertices) {
+  Result<MeshSequence> seq = ReadMeshSequence(frames, vertices);
   if (!seq.ok()) return seq.status();
-  std::printf("frames: %zu files matching '%s', %d vertices each\n", seq->files.size(), pattern.c_str(), vertices);
+  const std::string named = frames.size() == 1 ? "matching '" + frames[0] + "'" : "named";
+  std::printf("frames: %zu files %s, %d vertices each\n", seq->files.size(), named.c_str(), vertices);
   return seq;
 }
 
@@ -99,6 +107,12 @@ WeightComparison CompareWeights(const SkinWeights& fitted, const SkinWeights& re
   c.mean_abs_difference = sum / (static_cast<double>(nv) * num_joints);
   c.same_dominant_fraction = static_cast<double>(same) / nv;
   return c;
+}
+
+nlohmann::json LossesJson(const std::vector<Diagnostic>& losses) {
+  nlohmann::json out = nlohmann::json::array();
+  for (const Diagnostic& d : losses) out.push_back({{"code", d.code}, {"message", d.message}});
+  return out;
 }
 
 Status WriteJsonReport(const std::string& path, const std::vector<std::string>& inputs, const nlohmann::json& json) {

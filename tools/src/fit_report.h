@@ -27,8 +27,13 @@ struct FitModel {
 // skin, or no mesh bound to it. Weights are renormalised (with one warning when some rows were not).
 Result<FitModel> LoadFitModel(const std::string& path);
 
-// The frames matching `pattern` (natural order), each with `vertices` rows; one line to stdout.
-Result<MeshSequence> LoadFrames(const std::string& pattern, int vertices);
+// The fitting commands' outputs checked before any work: OUT.glb and, when not empty, R.json
+// (cli_util.h CheckOutputPath), neither of them one of `inputs`, and not the same path.
+Status CheckOutputs(const std::string& glb, const std::string& report, const std::vector<std::string>& inputs);
+
+// The frames that `frames` names (each a file or a pattern, io/mesh_sequence.h ReadMeshSequence), each
+// with `vertices` rows; one line to stdout.
+Result<MeshSequence> LoadFrames(const std::vector<std::string>& frames, int vertices);
 
 // "fit-pose: frame 12/40 [=====>    ]" on stderr, redrawn in place, only when stderr is a terminal.
 class ProgressBar {
@@ -56,6 +61,9 @@ struct WeightComparison {
   double same_dominant_fraction = 0;   // vertices whose largest weight is on the same joint (0 .. 1)
 };
 WeightComparison CompareWeights(const SkinWeights& fitted, const SkinWeights& reference, int num_joints);
+
+// The output writer's losses (cli_util.h WriteGlbOutput) for a report: [{"code", "message"}, ...].
+nlohmann::json LossesJson(const std::vector<Diagnostic>& losses);
 
 // Writes `json` (2-space indented) to `path` atomically, refusing to overwrite any of `inputs`.
 Status WriteJsonReport(const std::string& path, const std::vector<std::string>& inputs, const nlohmann::json& json);

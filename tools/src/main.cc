@@ -2,9 +2,44 @@
 // file and the problem), 2 bad usage.
 #include <CLI/CLI.hpp>
 
+#include <cmath>
 #include <iostream>
+#include <string>
 
 #include "commands.h"
+
+namespace {
+
+// Range checks worded for a person: CLI11's PositiveNumber and NonNegativeNumber name the type's
+// limits as the range (a 309-digit number for a double).
+double ParseForCheck(const std::string& text, bool* ok) {
+  try {
+    size_t used = 0;
+    const double v = std::stod(text, &used);
+    *ok = used == text.size() && std::isfinite(v);
+    return v;
+  } catch (const std::exception&) {
+    *ok = false;
+    return 0;
+  }
+}
+
+// Numbers greater than 0 (`strict`) or at least 0.
+CLI::Validator AtLeastZero(bool strict) {
+  return CLI::Validator(
+      [strict](std::string& text) -> std::string {
+        bool ok = false;
+        const double v = ParseForCheck(text, &ok);
+        if (!ok) return "'" + text + "' is not a number";
+        if (strict ? v > 0 : v >= 0) return "";
+        return std::string(strict ? "must be greater than 0" : "must be 0 or more") + ", got " + text;
+      },
+      strict ? "> 0" : ">= 0", strict ? "Positive" : "NonNegative");
+}
+CLI::Validator Positive() { return AtLeastZero(true); }
+CLI::Validator NonNegative() { return AtLeastZero(false); }
+
+}  // namespace
 
 int main(int argc, char** argv) {
   using namespace rigsolve::cli;
@@ -48,42 +83,44 @@ int main(int argc, char** argv) {
   ik_cmd->add_option("-o,--output", ik.output, "S.csv: one row per problem with its status, errors and local joint transforms")->required();
   ik_cmd->add_option("--start", ik.start, "Start pose of each problem")
       ->check(CLI::IsMember({"rest", "mid-range", "previous"}))->capture_default_str();
-  ik_cmd->add_option("--restarts", ik.restarts, "Seeded random restarts (ceres solver)")->check(CLI::NonNegativeNumber)->capture_default_str();
+  ik_cmd->add_option("--restarts", ik.restarts, "Seeded random restarts (ceres solver)")->check(NonNegative())->capture_default_str();
   ik_cmd->add_option("--budget-us", ik.budget_us, "Wall-clock budget per problem in microseconds (0: none)")
-      ->check(CLI::NonNegativeNumber)->capture_default_str();
-  ik_cmd->add_option("--max-iterations", ik.max_iterations, "Iteration budget per problem")->check(CLI::PositiveNumber)->capture_default_str();
+      ->check(NonNegative())->capture_default_str();
+  ik_cmd->add_option("--max-iterations", ik.max_iterations, "Iteration budget per problem")->check(Positive())->capture_default_str();
   ik_cmd->add_option("--seed", ik.seed, "Seed of the random restarts")->capture_default_str();
   ik_cmd->add_option("--solver", ik.solver, "ceres: rigsolve's bounded Levenberg-Marquardt; ccd, fabrik: baselines")
       ->check(CLI::IsMember({"ceres", "ccd", "fabrik"}))->capture_default_str();
   ik_cmd->add_flag("--ceres-problem", ik.ceres_problem, "Solve through a ceres::Problem (reference backend) instead of the built-in solver");
   ik_cmd->add_option("--previous-weight", ik.previous_weight,
                      "With --start previous: pull towards the previous answer (1e-4 for tracking; docs/ik-rig.md)")
-      ->check(CLI::NonNegativeNumber)->capture_default_str();
+      ->check(NonNegative())->capture_default_str();
   ik_cmd->add_option("--max-joint-step", ik.max_joint_step,
                      "With --start previous: no rotation parameter moves more than this many radians a problem (0: off)")
-      ->check(CLI::NonNegativeNumber)->capture_default_str();
+      ->check(NonNegative())->capture_default_str();
   ik_cmd->add_option("--null-space-avoidance", ik.null_space_avoidance,
                      "With --start previous and --previous-weight: null-space steps away from the joint limits (gain; 0: off)")
-      ->check(CLI::NonNegativeNumber)->capture_default_str();
+      ->check(NonNegative())->capture_default_str();
 
   FitPoseOptions fit_pose;
   CLI::App* fit_pose_cmd = app.add_subcommand("fit-pose", "Fit skeleton poses to observed OBJ frames or markers (docs/fitting.md)");
   fit_pose_cmd->add_option("file", fit_pose.file, ".gltf or .glb file with one skin")->required();
-  fit_pose_cmd->add_option("--frames", fit_pose.frames, "'DIR/*.obj' frames in the model's vertex order; with --markers: O.csv observations")->required();
+  fit_pose_cmd->add_option("--frames", fit_pose.frames,
+                           "Frames in the model's vertex order: 'DIR/*.obj' or a list of files; with --markers: O.csv observations")
+      ->required()->expected(1, -1);
   fit_pose_cmd->add_option("--markers", fit_pose.markers, "M.csv marker set: name,attach,target,x,y,z");
   fit_pose_cmd->add_option("--method", fit_pose.method, "Skinning method")->check(CLI::IsMember({"lbs", "dqs"}))->capture_default_str();
-  fit_pose_cmd->add_option("--fps", fit_pose.fps, "Frame i is written at time i / fps")->check(CLI::PositiveNumber)->capture_default_str();
-  fit_pose_cmd->add_option("--window", fit_pose.window, "Frames solved jointly")->check(CLI::PositiveNumber)->capture_default_str();
+  fit_pose_cmd->add_option("--fps", fit_pose.fps, "Frame i is written at time i / fps")->check(Positive())->capture_default_str();
+  fit_pose_cmd->add_option("--window", fit_pose.window, "Frames solved jointly")->check(Positive())->capture_default_str();
   fit_pose_cmd->add_option("--smoothness", fit_pose.smoothness, "Weight pulling neighbouring frames' parameters together")
-      ->check(CLI::NonNegativeNumber)->capture_default_str();
+      ->check(NonNegative())->capture_default_str();
   fit_pose_cmd->add_option("--rest-weight", fit_pose.rest_weight, "Weight pulling parameters towards the rest pose")
-      ->check(CLI::NonNegativeNumber)->capture_default_str();
+      ->check(NonNegative())->capture_default_str();
   fit_pose_cmd->add_option("--robust", fit_pose.robust, "none, huber:SCALE or cauchy:SCALE (metres)")->capture_default_str();
   fit_pose_cmd->add_option("--rig", fit_pose.rig, "IK rig description RIG.json: joint models and limits (docs/ik-rig.md)");
   fit_pose_cmd->add_flag("--fit-translations", fit_pose.fit_translations, "Also fit each free joint's local translation");
   fit_pose_cmd->add_flag("--fit-scale", fit_pose.fit_scale, "Also fit each free joint's uniform scale");
-  fit_pose_cmd->add_option("--max-iterations", fit_pose.max_iterations, "Iterations per window")->check(CLI::PositiveNumber)->capture_default_str();
-  fit_pose_cmd->add_option("--threads", fit_pose.threads, "Threads")->check(CLI::PositiveNumber)->capture_default_str();
+  fit_pose_cmd->add_option("--max-iterations", fit_pose.max_iterations, "Iterations per window")->check(Positive())->capture_default_str();
+  fit_pose_cmd->add_option("--threads", fit_pose.threads, "Threads")->check(Positive())->capture_default_str();
   fit_pose_cmd->add_option("-o,--output", fit_pose.output, "OUT.glb: the model with the fitted animation")->required();
   fit_pose_cmd->add_option("--report", fit_pose.report, "R.json: per-frame errors, status, iterations, time");
 
@@ -94,13 +131,14 @@ int main(int argc, char** argv) {
   FitWeightsOptions fit_weights;
   CLI::App* fit_weights_cmd = app.add_subcommand("fit-weights", "Fit skinning weights to observed OBJ frames of an animated model (docs/fitting.md)");
   fit_weights_cmd->add_option("file", fit_weights.file, ".gltf or .glb file with one skin and an animation")->required();
-  fit_weights_cmd->add_option("--frames", fit_weights.frames, "'DIR/*.obj' frames; frame i matches the animation at i / fps")->required();
+  fit_weights_cmd->add_option("--frames", fit_weights.frames, "'DIR/*.obj' or a list of files; frame i matches the animation at i / fps")
+      ->required()->expected(1, -1);
   fit_weights_cmd->add_option("--animation", fit_weights.animation, "Animation index or name (default: the first)");
   fit_weights_cmd->add_option("--method", fit_weights.method, "Skinning method")->check(CLI::IsMember({"lbs", "dqs"}))->capture_default_str();
-  fit_weights_cmd->add_option("--fps", fit_weights.fps, "Frames per second of the OBJ sequence")->check(CLI::PositiveNumber)->capture_default_str();
+  fit_weights_cmd->add_option("--fps", fit_weights.fps, "Frames per second of the OBJ sequence")->check(Positive())->capture_default_str();
   fit_weights_cmd->add_option("--max-influences", fit_weights.max_influences, "Influences per vertex")->check(CLI::Range(1, 8))->capture_default_str();
-  fit_weights_cmd->add_option("--smooth", fit_weights.smooth, "Laplacian smoothness weight")->check(CLI::NonNegativeNumber)->capture_default_str();
-  fit_weights_cmd->add_option("--threads", fit_weights.threads, "Threads")->check(CLI::PositiveNumber)->capture_default_str();
+  fit_weights_cmd->add_option("--smooth", fit_weights.smooth, "Laplacian smoothness weight")->check(NonNegative())->capture_default_str();
+  fit_weights_cmd->add_option("--threads", fit_weights.threads, "Threads")->check(Positive())->capture_default_str();
   fit_weights_cmd->add_option("-o,--output", fit_weights.output, "OUT.glb: the model with the fitted weights")->required();
   fit_weights_cmd->add_option("--report", fit_weights.report, "R.json: per-sweep RMSE, per-vertex error, the file's weights compared, timings");
   fit_weights_cmd->add_flag("--error-colors", fit_weights.error_colors, kErrorColorsHelp);
@@ -108,16 +146,17 @@ int main(int argc, char** argv) {
   DecomposeOptions decompose;
   CLI::App* decompose_cmd = app.add_subcommand("decompose", "Decompose a mesh sequence into bones, weights and (with --hierarchy) a skeleton");
   decompose_cmd->add_option("--rest", decompose.rest, "REST.obj")->required();
-  decompose_cmd->add_option("--frames", decompose.frames, "'DIR/*.obj' frames in REST.obj's vertex order")->required();
-  decompose_cmd->add_option("--bones", decompose.bones, "Number of bones")->required()->check(CLI::PositiveNumber);
+  decompose_cmd->add_option("--frames", decompose.frames, "'DIR/*.obj' or a list of files, in REST.obj's vertex order")
+      ->required()->expected(1, -1);
+  decompose_cmd->add_option("--bones", decompose.bones, "Number of bones")->required()->check(Positive());
   decompose_cmd->add_flag("--hierarchy", decompose.hierarchy, "Infer a joint hierarchy and re-fit with it as a constraint");
   decompose_cmd->add_option("--method", decompose.method, "Skinning method")->check(CLI::IsMember({"lbs", "dqs"}))->capture_default_str();
   decompose_cmd->add_option("--max-influences", decompose.max_influences, "Influences per vertex")->check(CLI::Range(1, 8))->capture_default_str();
   decompose_cmd->add_option("--max-iterations", decompose.max_iterations, "Alternations of the weight and transform fits")
-      ->check(CLI::PositiveNumber)->capture_default_str();
-  decompose_cmd->add_option("--fps", decompose.fps, "Frame i is written at time i / fps")->check(CLI::PositiveNumber)->capture_default_str();
+      ->check(Positive())->capture_default_str();
+  decompose_cmd->add_option("--fps", decompose.fps, "Frame i is written at time i / fps")->check(Positive())->capture_default_str();
   decompose_cmd->add_option("--seed", decompose.seed, "Seed of the initial clustering")->capture_default_str();
-  decompose_cmd->add_option("--threads", decompose.threads, "Threads")->check(CLI::PositiveNumber)->capture_default_str();
+  decompose_cmd->add_option("--threads", decompose.threads, "Threads")->check(Positive())->capture_default_str();
   decompose_cmd->add_option("-o,--output", decompose.output, "OUT.glb: skeleton, weights and animation")->required();
   decompose_cmd->add_option("--report", decompose.report, "R.json: per-iteration RMSE, per-vertex error, joint drift, timings");
   decompose_cmd->add_flag("--error-colors", decompose.error_colors, kErrorColorsHelp);

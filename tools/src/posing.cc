@@ -61,6 +61,7 @@ Result<PosedPrimitives> PoseAt(const PosableDocument& posable, int animation, do
   const GltfDocument& doc = *posable.doc;
   // Skinning matrices once per skin, shared by every mesh bound to it.
   std::vector<std::vector<Affine3<double>>> skinning(doc.skins.size());
+  std::vector<Pose> poses;
   for (size_t s = 0; s < doc.skins.size(); ++s) {
     const Skeleton& skeleton = doc.skins[s].skeleton;
     Pose pose = RestPose(skeleton);
@@ -69,8 +70,10 @@ Result<PosedPrimitives> PoseAt(const PosableDocument& posable, int animation, do
     skinning[s].resize(skeleton.num_joints());
     LocalToModel<double>(skeleton, pose.local, model);
     SkinningMatrices<double>(skeleton, model, skinning[s]);
+    poses.push_back(std::move(pose));
   }
   PosedPrimitives out;
+  out.poses = std::move(poses);
   size_t index = 0;
   for (const Mesh& mesh : doc.meshes) {
     for (const MeshPrimitive& prim : mesh.primitives) {
@@ -123,21 +126,35 @@ void PrintVolumeChanges(const GltfDocument& doc, const PosedPrimitives& posed, d
   }
 }
 
-GltfDocument PosedDocument(const GltfDocument& source, const PosedPrimitives& posed) {
-  GltfDocument out;
+Result<GltfDocument> PosedDocument(const GltfDocument& source, const PosedPrimitives& posed) {
+  GltfDocument out = source;
+  for (size_t s = 0; s < out.skins.size(); ++s) {
+    const Skeleton& k = source.skins[s].skeleton;
+    RawSkeleton raw;
+    for (int j = 0; j < k.num_joints(); ++j) {
+      RawJoint joint;
+      joint.name = k.name(j);
+      joint.parent = k.parent(j);
+      joint.rest_local = posed.poses.at(s).local[j];
+      joint.inverse_bind = k.inverse_bind(j);
+      joint.source_index = k.source_index(j);
+      raw.joints.push_back(std::move(joint));
+    }
+    Result<Skeleton> skeleton = Skeleton::Build(raw);
+    if (!skeleton.ok()) return skeleton.status().WithContext("skin '" + source.skins[s].name + "' posed");
+    out.skins[s].skeleton = std::move(skeleton).value();
+  }
   size_t index = 0;
-  for (const Mesh& mesh : source.meshes) {
-    Mesh m;
-    m.name = mesh.name;
-    for (size_t p = 0; p < mesh.primitives.size(); ++p, ++index) {
-      MeshPrimitive prim;
+  for (Mesh& mesh : out.meshes) {
+    for (MeshPrimitive& prim : mesh.primitives) {
       prim.positions = posed.positions[index];
       prim.normals = posed.normals[index];
-      prim.indices = posed.indices[index];
-      m.primitives.push_back(std::move(prim));
+      prim.weights = SkinWeights();
+      ++index;
     }
-    out.meshes.push_back(std::move(m));
+    mesh.skin = -1;
   }
+  out.animations.clear();
   return out;
 }
 

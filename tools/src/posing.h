@@ -26,6 +26,7 @@ Result<PosableDocument> PreparePosing(const GltfDocument& doc, SkinningMethod me
 // World-space positions and normals of every skinned primitive at time t of animation `animation`
 // (-1: the rest pose), document order.
 struct PosedPrimitives {
+  std::vector<Pose> poses;  // one per skin: its joints' local transforms at t
   std::vector<Points3d> positions;
   std::vector<Points3d> normals;
   std::vector<std::vector<uint32_t>> indices;
@@ -36,7 +37,9 @@ Result<PosedPrimitives> PoseAt(const PosableDocument& posable, int animation, do
 // positions (glTF's seams) are welded; one line per primitive to stdout ("not closed: why" otherwise).
 void PrintVolumeChanges(const GltfDocument& doc, const PosedPrimitives& posed, double t);
 
-// The posed primitives as a static document (no skins): one mesh per source mesh, world space.
-GltfDocument PosedDocument(const GltfDocument& source, const PosedPrimitives& posed);
+// The document at the posed time: every skinned mesh baked (world-space positions and normals, no skin),
+// every skeleton's rest pose set to the pose (so that what hangs under a joint follows), no animation.
+// It keeps the source's file: written, everything else of it passes through (gltf.h WriteGlb).
+Result<GltfDocument> PosedDocument(const GltfDocument& source, const PosedPrimitives& posed);
 
 }  // namespace rigsolve::cli

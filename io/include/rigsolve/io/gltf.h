@@ -31,11 +31,14 @@
 // sampler input/output counts that disagree; more than `max_accessor_elements` in one accessor.
 // Weights that do not sum to one are *not* an error: they are counted in diagnostics (and the `pose`
 // command renormalises them with a warning).
+// - The parsed file itself (GltfDocument::source, opaque): its JSON, buffers and image bytes, and a copy
+//   of the document as read. WriteGlb edits that file rather than building a new one (see WriteGlb).
 // Threads: the readers and writers keep no global state; they may run concurrently on distinct
 // documents (and share input bytes), with the same results as on one thread.
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <span>
 #include <string>
 #include <vector>
@@ -55,12 +58,16 @@ struct MeshPrimitive {
   std::vector<uint32_t> indices;   // F x 3 triangle corners (empty for a non-indexed primitive)
   SkinWeights weights;             // V x k, skeleton joint indices; empty for a static mesh
   int influence_sets = 0;          // how many JOINTS_n/WEIGHTS_n pairs the file held
+  int source_primitive = -1;       // its index in the glTF mesh's primitives (reader); -1 for new ones
 };
 
 struct Mesh {
   std::string name;
   int skin = -1;  // index into GltfDocument::skins, or -1 for a static (already posed) mesh
   std::vector<MeshPrimitive> primitives;
+  // The glTF node and mesh this was read from (reader); -1 for meshes built in memory.
+  int source_node = -1;
+  int source_mesh = -1;
 };
 
 struct Skin {
@@ -68,6 +75,7 @@ struct Skin {
   Skeleton skeleton;
   // For each glTF skin.joints slot, its skeleton joint (the reader's remap; empty for written skins).
   std::vector<int> joint_of_slot;
+  int source_skin = -1;  // the glTF skin this was read from (reader); -1 for skins built in memory
 };
 
 // A spec violation or a feature skipped while reading: a Khronos-validator-like code and a message.
@@ -76,12 +84,19 @@ struct Diagnostic {
   std::string message;
 };
 
+// The file a document was read from, as parsed (io/src/gltf_source.h; no tinygltf type). Shared and
+// immutable: copies of a document share it.
+struct GltfSource;
+
 struct GltfDocument {
   std::vector<Skin> skins;
   std::vector<Mesh> meshes;
   std::vector<Animation> animations;
   std::vector<Diagnostic> diagnostics;
   int num_static_meshes = 0;  // meshes (node instances) without a skin, not read
+  // Set by the reader; null for documents built in memory. Reset it to write a new file from the
+  // document's own parts alone.
+  std::shared_ptr<const GltfSource> source;
 };
 
 struct GltfReadOptions {
@@ -101,7 +116,41 @@ struct GltfWriteOptions {
   std::string generator = "rigsolve";
 };
 
-// Writes a .glb: every skin's skeleton as a node tree (node per joint, in skeleton order; a skeleton with
+// The parts of the file behind `document` (its source) that GltfDocument does not hold, one Diagnostic
+// per kind present, code and a count in words, e.g. {"MATERIALS", "3 materials"}: materials, textures,
+// images, UV sets (TEXCOORD_n), vertex colours, tangents,
+// morph targets, unskinned meshes, cameras, lights (KHR_lights_punctual), other extensions.
+// These pass through WriteGlb's edit; a format or a write without them (OBJ, a new .glb) loses them.
+// Empty for a document without a source.
+std::vector<Diagnostic> GltfUncarriedParts(const GltfDocument& document);
+
+// What a write did: whether it edited the source file, and every part of the source it could not carry
+// (one Diagnostic per kind of loss, e.g. "LOSS_TANGENTS"; none when the source passed through whole).
+struct GltfWriteSummary {
+  bool edited_source = false;
+  std::vector<Diagnostic> losses;
+  // What the writer changed that the document did not: weights of the file that do not sum to one
+  // (beyond float rounding) are written renormalised, as glTF requires ("WEIGHTS_RENORMALISED").
+  std::vector<Diagnostic> repairs;
+};
+
+// Documents read from a file (document.source set) are written by editing that file: everything the
+// document does not hold passes through as it was (materials, textures, images and samplers, every
+// vertex attribute, unskinned meshes and their nodes, morph targets, cameras, lights, extensions and
+// extras, node names, scenes), and only what differs from the document as read is replaced:
+// - a primitive's POSITION, NORMAL, indices or weights (JOINTS_n / WEIGHTS_n, as skin slots; joints the
+//   skin did not list are appended to it) when they differ, and COLOR_0 when colours are set;
+// - a joint node's transform and name, a skin's inverse bind matrices, when they differ;
+// - animations: one equal to an animation as read passes through as it was; any other is written anew,
+//   keeping the channels rigsolve does not read (morph weights) of the source animation of the same
+//   name; source animations the document no longer holds are removed.
+// Accessors are edited in place where nothing else shares them. Every buffer (external and data URIs
+// too) goes into the .glb's binary chunk, as does every image given by a URI that the output could not
+// resolve (files beside the input, data URIs). A document whose skins or meshes no longer match the file
+// (a skeleton with other joints, a mesh built in memory, a removed mesh) is written as a new file below,
+// and each kind of part that is lost is listed in `summary`.
+//
+// Documents built in memory are written as a new .glb: every skin's skeleton as a node tree (node per joint, in skeleton order; a skeleton with
 // several roots gets one extra identity root node, since glTF wants a common root), each mesh as a root
 // node (skinned when mesh.skin >= 0), every animation with its channels retargeted to the written nodes
 // (channels whose target is in no skeleton are dropped; animations left empty are not written; rotation
@@ -116,8 +165,10 @@ struct GltfWriteOptions {
 // all zero; a non-indexed vertex count or an index count is not a multiple of 3; an animation fails
 // Validate(), has negative key times, key times that collide once rounded to float, or a zero rotation;
 // a name is not valid UTF-8.
-Status WriteGlb(const std::string& path, const GltfDocument& document, const GltfWriteOptions& options = {});
+Status WriteGlb(const std::string& path, const GltfDocument& document, const GltfWriteOptions& options = {},
+                GltfWriteSummary* summary = nullptr);
 // The same bytes, in memory.
-Result<std::vector<uint8_t>> WriteGlbToMemory(const GltfDocument& document, const GltfWriteOptions& options = {});
+Result<std::vector<uint8_t>> WriteGlbToMemory(const GltfDocument& document, const GltfWriteOptions& options = {},
+                                              GltfWriteSummary* summary = nullptr);
 
 }  // namespace rigsolve

@@ -49,6 +49,11 @@ bool NaturalLess(std::string_view a, std::string_view b);
 // The files `pattern` names, in natural order (see above).
 Result<std::vector<std::string>> ExpandFramePattern(const std::string& pattern);
 
+// Several files or patterns, as a shell leaves `--frames dir/*.obj` unquoted: each is expanded as above,
+// and all the files are taken in natural order of their paths. One item is ExpandFramePattern(item).
+// Errors: those of ExpandFramePattern for any item; kInvalidArgument for no item or a file named twice.
+Result<std::vector<std::string>> ExpandFrameList(const std::vector<std::string>& items);
+
 struct MeshSequence {
   std::vector<std::string> files;  // one per frame, in natural order
   std::vector<Points3d> frames;    // one V x 3 array per file, the files' space (as written: model space)
@@ -60,6 +65,9 @@ struct MeshSequence {
 // and both counts. Other frames' faces are not compared. Errors of ReadObj and ExpandFramePattern pass
 // through (they name the file and line).
 Result<MeshSequence> ReadMeshSequence(const std::string& pattern, int expected_vertices = -1,
+                                      const ObjReadOptions& options = {});
+// The same over ExpandFrameList(frames).
+Result<MeshSequence> ReadMeshSequence(const std::vector<std::string>& frames, int expected_vertices = -1,
                                       const ObjReadOptions& options = {});
 
 // Every primitive of every mesh bound to one skin, as one mesh.
