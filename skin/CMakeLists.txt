@@ -26,8 +26,9 @@ rigsolve_add_module(skin
     ${rigsolve_kernel_units}
   PUBLIC_DEPS rigsolve::rig Threads::Threads)
 target_include_directories(rigsolve_skin PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
-# Their optimisation level in Release builds (docs/benchmarks.md has the -O2 / -O3 comparison).
-set(RIGSOLVE_SKIN_KERNEL_OPT "-O2" CACHE STRING "Optimisation flag of the skinning kernel units in Release builds")
+# Their optimisation level in Release builds: -O3 (measured against -O2 in docs/benchmarks.md, "Kernel
+# build flags": -O2 halves the baseline path's speed and costs AVX2 up to 1.7x).
+set(RIGSOLVE_SKIN_KERNEL_OPT "-O3" CACHE STRING "Optimisation flag of the skinning kernel units in Release builds")
 set_source_files_properties(${rigsolve_kernel_units} PROPERTIES COMPILE_OPTIONS "$<$<CONFIG:Release>:${RIGSOLVE_SKIN_KERNEL_OPT}>")
 
 # The AVX2 / AVX-512 kernel paths (runtime-dispatched). Off in the sanitizer preset, where they add
