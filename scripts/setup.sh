@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# Quick start, part 1: the main job only. Installs the packages the libraries need, builds the libraries,
-# the rigsolve command and the Python module (release), and runs the demo into out/demo. The tests,
-# benchmarks and fuzzers are scripts/test.sh's.
+# Quick start, part 1: the main job only. Installs the packages the libraries need, builds the libraries
+# and the rigsolve command (release), and runs the demo into out/demo. The Python module, tests,
+# benchmarks and fuzzers are scripts/test.sh's (or, for the module alone, the command printed at the end).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 start=$(date +%s)
@@ -15,8 +15,8 @@ rigsolve=build/release/tools/rigsolve
 cat <<END
 rigsolve: set up in $(( $(date +%s) - start )) s
   the command:       $rigsolve (rigsolve --help)
-  the Python module: build/release/python (PYTHONPATH=build/release/python python3 -c 'import rigsolve')
   the demo's files:  out/demo/character.glb, out/demo/posed.glb
 next, try:           $rigsolve info out/demo/character.glb
-and the test suite:  bash scripts/test.sh
+the Python module:   cmake --build --preset release --target rigsolve_python  (then PYTHONPATH=build/release/python)
+the test suite:      bash scripts/test.sh
 END
