@@ -271,9 +271,57 @@ class Editor {
 
   // Points `accessor` at `data`: in its own buffer view when nothing else uses that view and the data fits
   // there aligned, else in a new view.
+  // Bytes one element of an accessor takes (0 for an unknown type).
+  static size_t ElementBytes(const Json& accessor) {
+    static const std::map<std::string, int> kComponents = {{"SCALAR", 1}, {"VEC2", 2}, {"VEC3", 3}, {"VEC4", 4},
+                                                           {"MAT2", 4}, {"MAT3", 9}, {"MAT4", 16}};
+    const Json& type = Get(accessor, "type");
+    const int ct = IntAt(accessor, "componentType", 0);
+    const int size = ct == 5120 || ct == 5121 ? 1 : ct == 5122 || ct == 5123 ? 2 : ct == 5125 || ct == 5126 ? 4 : 0;
+    auto it = type.is_string() ? kComponents.find(type.get<std::string>()) : kComponents.end();
+    return it == kComponents.end() ? 0 : static_cast<size_t>(size) * it->second;
+  }
+
+  // Overwrites `accessor`'s own bytes in a view it shares with others (CesiumMan keeps two vertex arrays
+  // in one view) when the new data has its exact layout (same type, count, tightly packed) and no other
+  // user of the view overlaps that range.
+  bool OverwriteOwnRange(const Json& accessor, const AccessorData& data) {
+    Json& views = Array("bufferViews");
+    const int v = IntAt(accessor, "bufferView");
+    if (v < 0 || v >= static_cast<int>(views.size()) || accessor.contains("sparse") || accessor.value("normalized", false)) return false;
+    if (IntAt(accessor, "componentType", 0) != data.component_type || Get(accessor, "type") != AccessorTypeName(data.components) ||
+        accessor.value("count", size_t{0}) != data.count || data.count == 0) {
+      return false;
+    }
+    const size_t elem = data.bytes.size() / data.count, stride = views[v].value("byteStride", elem);
+    const size_t view_offset = views[v].value("byteOffset", size_t{0}), view_length = views[v].value("byteLength", size_t{0});
+    const size_t begin = accessor.value("byteOffset", size_t{0}), end = begin + data.bytes.size();
+    if (stride != elem || end > view_length || (view_offset + begin) % 4 != 0 || view_offset + end > bin_.size()) return false;
+    for (const Json& image : Array("images")) {
+      if (IntAt(image, "bufferView") == v) return false;
+    }
+    for (const Json& other : Array("accessors")) {
+      if (&other == &accessor) continue;
+      const Json& sparse = Get(other, "sparse");
+      if (IntAt(Get(sparse, "indices"), "bufferView") == v || IntAt(Get(sparse, "values"), "bufferView") == v) return false;
+      if (IntAt(other, "bufferView") != v) continue;
+      const size_t o = other.value("byteOffset", size_t{0}), n = other.value("count", size_t{0}), e = ElementBytes(other);
+      if (e == 0 || n == 0) return false;
+      const size_t o_end = o + (n - 1) * stride + e;
+      if (o < end && begin < o_end) return false;
+    }
+    std::memcpy(bin_.data() + view_offset + begin, data.bytes.data(), data.bytes.size());
+    return true;
+  }
+
   void PlaceData(Json& accessor, const AccessorData& data) {
     Json& views = Array("bufferViews");
     int v = IntAt(accessor, "bufferView");
+    if (v >= 0 && v < static_cast<int>(view_refs_.size()) && view_refs_[v] > 1 && OverwriteOwnRange(accessor, data)) {
+      if (data.min.empty()) accessor.erase("min"); else accessor["min"] = data.min;
+      if (data.max.empty()) accessor.erase("max"); else accessor["max"] = data.max;
+      return;
+    }
     bool in_place = false;
     if (v >= 0 && v < static_cast<int>(views.size()) && view_refs_[v] == 1 && !data.bytes.empty()) {
       const size_t offset = views[v].value("byteOffset", size_t{0}), length = views[v].value("byteLength", size_t{0});

@@ -414,6 +414,14 @@ def exercise(rs, validator, inp, out_dir, label, fit=True):
     check(f"{label}: skin-weights exits 0 and warns of no loss", rc == 0 and "warning: " + stem not in err, err)
     if rc == 0:
         compare(f"{label}: skin-weights", inp, stem + "_heat.glb", skinned_weight_paths(gi))
+        # New weights of the same layout (unsigned-short joints, float weights) go where the old ones were.
+        same_layout = all(gi["accessors"][a]["componentType"] == (5123 if k.startswith("JOINTS") else 5126)
+                          for m in gi.get("meshes", []) for p in m["primitives"]
+                          for k, a in p.get("attributes", {}).items() if k.startswith(("JOINTS_", "WEIGHTS_")))
+        if inp.endswith(".glb") and same_layout:
+            size_in, size_out = os.path.getsize(inp), os.path.getsize(stem + "_heat.glb")
+            check(f"{label}: skin-weights' output is within 5 % of the input's size ({size_out} vs {size_in} bytes)",
+                  abs(size_out - size_in) <= 0.05 * size_in, (size_out, size_in))
         check_validator(f"{label}: skin-weights", validator, inp, stem + "_heat.glb")
     if gi.get("animations"):
         check_posed(rs, validator, inp, stem)
