@@ -62,7 +62,7 @@ int main(int argc, char** argv) {
   pose_cmd->add_flag("--volume", pose.volume, "Print each closed primitive's volume change (posed / rest)");
 
   ConvertOptions convert;
-  CLI::App* convert_cmd = app.add_subcommand("convert", "Read a glTF file and write it back as .glb through rigsolve's types");
+  CLI::App* convert_cmd = app.add_subcommand("convert", "Write a glTF file as one .glb (buffers and images embedded), every part kept");
   convert_cmd->add_option("input", convert.input, ".gltf or .glb file")->required();
   convert_cmd->add_option("output", convert.output, "OUT.glb")->required();
 
