@@ -116,7 +116,7 @@ class Editor {
       return OutOfRange("binary data is " + std::to_string(bin_.size()) + " bytes; a .glb holds under 4 GiB");
     }
     // Arrays this edit looked at but the file did not have stay absent (glTF forbids empty ones).
-    for (const char* key : {"accessors", "bufferViews", "images", "meshes", "nodes", "skins", "animations"}) {
+    for (const char* key : {"accessors", "bufferViews", "images", "meshes", "nodes", "scenes", "skins", "animations"}) {
       if (j_.contains(key) && j_[key].is_array() && j_[key].empty()) j_.erase(key);
     }
     if (bin_.empty()) {
