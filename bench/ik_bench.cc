@@ -3,9 +3,12 @@
 // every solver starts from mid-range, success = position error < 1e-5 m and orientation error < 1e-4 rad
 // and every joint within its limits, under a 5 ms wall-clock budget per problem (random restarts
 // allowed). Reported per chain and target kind: success rate, median / p95 / max solve time, mean
-// iterations; CCD and FABRIK (ik/ccd.h, ik/fabrik.h) on the same problems as baselines, with the ratio
-// of their median time to the Ceres-based solver's. Plus the humanoid warm-started along a smooth path
-// (the per-frame use) and Google Benchmark's own timing of single solves.
+// iterations. IkSolver runs on each backend: "builtin (rigsolve LM)" is IkBackend::kBuiltin (the
+// default, rigsolve's projected Levenberg-Marquardt; also under an iteration budget instead of the
+// clock), "ceres (ceres::Problem)" is IkBackend::kCeres (Ceres' own solver on the same problem); CCD and
+// FABRIK (ik/ccd.h, ik/fabrik.h) on the same problems as baselines. The last column is each row's median
+// time over the builtin row's. Plus the humanoid warm-started along a smooth path (the per-frame use, on
+// the builtin backend) and Google Benchmark's own timing of single solves (builtin).
 //
 //   ik_bench [--benchmark_filter=...]     # RIGSOLVE_IK_BENCH_PROBLEMS=N (default 1000) problems per row
 //
@@ -153,11 +156,17 @@ Row RunRows(benchmark::State& state, const Suite& s, bool pose_targets, const st
   return row;
 }
 
-void BenchCeres(benchmark::State& state, const Suite* s, bool pose_targets) {
+// The rows every other row is compared with: IkSolver on its default backend under the 5 ms clock.
+const std::string kBuiltinRow = std::string(IkBackendName(IkBackend::kBuiltin)) + " (rigsolve LM)";
+
+// IkSolver on `backend` under the 5 ms clock, or (iterations > 0) under a deterministic iteration
+// budget instead (independent of machine load).
+void BenchIkSolver(benchmark::State& state, const Suite* s, bool pose_targets, IkBackend backend, int iterations) {
   IkSolverOptions o;
+  o.backend = backend;
   o.start = IkStart::kMidRange;
-  o.max_time_us = kBudgetUs;
-  o.max_iterations = 1000000;  // the clock binds
+  o.max_time_us = iterations > 0 ? 0 : kBudgetUs;
+  o.max_iterations = iterations > 0 ? iterations : 1000000;  // else the clock binds
   o.max_restarts = 1000000;
   const auto& layout = pose_targets ? s->pose[0] : s->position[0];
   Result<IkSolver> solver = IkSolver::Create(*s->rig, layout, o);
@@ -165,20 +174,9 @@ void BenchCeres(benchmark::State& state, const Suite* s, bool pose_targets) {
     state.SkipWithError(solver.status().message().c_str());
     return;
   }
-  RunRows(state, *s, pose_targets, "ceres (rigsolve LM)",
-          [&](const std::vector<IkTarget>& t, Pose* pose, IkReport* r) { solver->Solve(t, pose, r); });
-}
-
-// The same with a deterministic iteration budget instead of the clock (independent of machine load).
-void BenchCeresIterations(benchmark::State& state, const Suite* s, bool pose_targets, int iterations) {
-  IkSolverOptions o;
-  o.start = IkStart::kMidRange;
-  o.max_iterations = iterations;
-  o.max_restarts = 1000000;
-  const auto& layout = pose_targets ? s->pose[0] : s->position[0];
-  Result<IkSolver> solver = IkSolver::Create(*s->rig, layout, o);
-  RunRows(state, *s, pose_targets, "ceres (rigsolve LM), " + std::to_string(iterations) + " iterations",
-          [&](const std::vector<IkTarget>& t, Pose* pose, IkReport* r) { solver->Solve(t, pose, r); });
+  std::string label = backend == IkBackend::kBuiltin ? kBuiltinRow : std::string(IkBackendName(backend)) + " (ceres::Problem)";
+  if (iterations > 0) label += ", " + std::to_string(iterations) + " iterations";
+  RunRows(state, *s, pose_targets, label, [&](const std::vector<IkTarget>& t, Pose* pose, IkReport* r) { solver->Solve(t, pose, r); });
 }
 
 void BenchCcd(benchmark::State& state, const Suite* s, bool pose_targets) {
@@ -351,9 +349,9 @@ void BenchHumanoidWarm(benchmark::State& state) {
   state.counters["mean_iters"] = iterations / frames.size();
   char line[512];
   std::snprintf(line, sizeof line,
-                "| CesiumMan humanoid, warm-started along a smooth path | pose + aim | ceres (rigsolve LM) | %d / %zu converged | %.1f | "
+                "| CesiumMan humanoid, warm-started along a smooth path | pose + aim | %s | %d / %zu converged | %.1f | "
                 "%.1f | %.1f | %.1f |",
-                converged, frames.size(), Percentile(times, 0.5), Percentile(times, 0.95), Percentile(times, 1.0),
+                kBuiltinRow.c_str(), converged, frames.size(), Percentile(times, 0.5), Percentile(times, 0.95), Percentile(times, 1.0),
                 iterations / frames.size());
   g_warm = line;
 }
@@ -380,19 +378,19 @@ void BenchSingleSolve(benchmark::State& state, const Suite* s, bool pose_targets
 }
 
 void PrintMarkdown() {
-  std::map<std::string, double> ceres_median;
+  std::map<std::string, double> builtin_median;
   for (const Row& r : g_rows) {
-    if (r.solver == "ceres (rigsolve LM)") ceres_median[r.chain + r.targets] = r.median;
+    if (r.solver == kBuiltinRow) builtin_median[r.chain + r.targets] = r.median;
   }
-  std::printf("\n| chain | targets | solver | success (5 ms unless stated) | median µs | p95 µs | max µs | mean iterations | median / ceres |\n");
+  std::printf("\n| chain | targets | solver | success (5 ms unless stated) | median µs | p95 µs | max µs | mean iterations | median / builtin |\n");
   std::printf("|---|---|---|---|---|---|---|---|---|\n");
   for (const Row& r : g_rows) {
-    const double base = ceres_median[r.chain + r.targets];
+    const double base = builtin_median[r.chain + r.targets];
     char iterations[32];
     std::snprintf(iterations, sizeof iterations, "%.1f", r.mean_iterations);
     std::printf("| %s | %s | %s | %.1f %% (%d / %d) | %.1f | %.1f | %.1f | %s | %s |\n", r.chain.c_str(), r.targets.c_str(),
                 r.solver.c_str(), 100.0 * r.successes / std::max(1, r.problems), r.successes, r.problems, r.median, r.p95, r.max,
-                r.solver.find("NR_JL") != std::string::npos ? "-" : iterations, r.solver == "ceres (rigsolve LM)" ? "1" : (base > 0 ? std::to_string(r.median / base).substr(0, 5).c_str() : "-"));
+                r.solver.find("NR_JL") != std::string::npos ? "-" : iterations, r.solver == kBuiltinRow ? "1" : (base > 0 ? std::to_string(r.median / base).substr(0, 5).c_str() : "-"));
   }
   if (!g_warm.empty()) std::printf("%s\n", g_warm.c_str());
 #ifndef RIGSOLVE_HAVE_KDL
@@ -405,8 +403,13 @@ void Register() {
     const bool has_aim = s.rig == (g_humanoid ? g_humanoid->rig.get() : nullptr);  // CCD and FABRIK take no aim target
     for (bool pose : {true, false}) {
       const std::string tag = s.name + (pose ? "/pose" : "/position");
-      benchmark::RegisterBenchmark(("protocol/ceres/" + tag).c_str(), BenchCeres, &s, pose)->Iterations(1)->Unit(benchmark::kMillisecond);
-      benchmark::RegisterBenchmark(("protocol/ceres-400-iterations/" + tag).c_str(), BenchCeresIterations, &s, pose, 400)
+      benchmark::RegisterBenchmark(("protocol/builtin/" + tag).c_str(), BenchIkSolver, &s, pose, IkBackend::kBuiltin, 0)
+          ->Iterations(1)
+          ->Unit(benchmark::kMillisecond);
+      benchmark::RegisterBenchmark(("protocol/builtin-400-iterations/" + tag).c_str(), BenchIkSolver, &s, pose, IkBackend::kBuiltin, 400)
+          ->Iterations(1)
+          ->Unit(benchmark::kMillisecond);
+      benchmark::RegisterBenchmark(("protocol/ceres/" + tag).c_str(), BenchIkSolver, &s, pose, IkBackend::kCeres, 0)
           ->Iterations(1)
           ->Unit(benchmark::kMillisecond);
       if (has_aim) continue;

@@ -1,7 +1,8 @@
 // libFuzzer target: the glTF reader on arbitrary bytes (.glb when they start with "glTF", .gltf JSON
 // otherwise), through ReadGltfFromMemory with no base folder (external URIs are refused, nothing is read
 // from disk). What a user does next with a document that reads is exercised too: rest-pose forward
-// kinematics, animation sampling, LBS of every primitive, and writing it back as .glb. The reader must
+// kinematics, animation and morph-weight sampling, morph targets and LBS of every primitive, and
+// writing it back as .glb. The reader must
 // return a Status for every input: never crash, leak, hang or trip a sanitizer.
 #include <cstddef>
 #include <cstdint>
@@ -11,6 +12,7 @@
 #include "rigsolve/io/gltf.h"
 #include "rigsolve/rig/fk.h"
 #include "rigsolve/skin/lbs.h"
+#include "rigsolve/skin/morph_targets.h"
 
 namespace {
 
@@ -32,9 +34,15 @@ void Exercise(const rigsolve::GltfDocument& doc) {
     std::vector<Affine3<double>> model(s.num_joints()), skinning(s.num_joints());
     LocalToModel<double>(s, pose.local, model);
     SkinningMatrices<double>(s, model, skinning);
+    // Morph weights at the same time, applied before skinning as `rigsolve pose` does.
+    std::vector<double> morph = m.morph_weights;
+    if (!doc.animations.empty()) SampleMorphWeights(doc.animations[0], m.source_node, 0.5 * doc.animations[0].EndTime(), morph);
     for (const MeshPrimitive& p : m.primitives) {
-      Points3d out;
-      (void)SkinLbs(skinning, p.positions, p.weights, &out);
+      if (p.morph_targets.size() != morph.size()) __builtin_trap();  // reader contract: one weight per target
+      Points3d morphed, out;
+      // Fails only on weights that overflowed in sampling (huge cubic tangents): a status, not a crash.
+      if (!ApplyMorphTargets(p.positions, p.morph_targets, morph, MorphAttribute::kPositions, &morphed).ok()) continue;
+      (void)SkinLbs(skinning, morphed, p.weights, &out);
     }
   }
   (void)WriteGlbToMemory(doc);

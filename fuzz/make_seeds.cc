@@ -61,6 +61,9 @@ std::vector<std::pair<std::string, GltfBuilder>> GltfSeeds() {
     b.j["animations"][0]["channels"].push_back({{"sampler", 1}, {"target", {{"node", 1}, {"path", "scale"}}}});
     seeds.push_back({"channels", b});
   }
+  // Morph targets (POSITION + NORMAL), mesh and node weights, target names, LINEAR and CUBICSPLINE
+  // weights channels.
+  seeds.push_back({"morph", rigsolve::testing::MorphTriangle()});
   return seeds;
 }
 

@@ -5,7 +5,8 @@
 #   scripts/install_deps.sh          the libraries, the rigsolve command and the Python module (setup.sh)
 #   scripts/install_deps.sh --tests  the above, and what only the tests, benchmarks and fuzzers need:
 #                                    GoogleTest, Google Benchmark, pytest, matplotlib, clang + libFuzzer,
-#                                    KDL (the IK peer), Node.js + the Khronos glTF validator (test.sh)
+#                                    KDL (the IK peer), Node.js + the Khronos glTF validator and three.js
+#                                    (the morph target peer) (test.sh)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -49,4 +50,9 @@ fi
 if ((tests)) && [[ ! -d tools/gltf_validator/node_modules/gltf-validator ]]; then
   echo "rigsolve: installing the Khronos glTF validator (npm ci)"
   npm ci --prefix tools/gltf_validator --no-audit --no-fund --loglevel=error >/dev/null
+fi
+# three.js (a Node.js library), the peer that tests/io/morph_reference_test.py checks rigsolve pose against.
+if ((tests)) && [[ ! -d tools/threejs_reference/node_modules/three ]]; then
+  echo "rigsolve: installing three.js for the morph target peer (npm ci)"
+  npm ci --prefix tools/threejs_reference --no-audit --no-fund --loglevel=error >/dev/null
 fi

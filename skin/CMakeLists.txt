@@ -22,7 +22,7 @@ foreach(isa baseline avx2 avx512)
 endforeach()
 
 rigsolve_add_module(skin
-  SOURCES src/skin_weights.cc src/lbs.cc src/weight_init.cc src/volume.cc src/cor.cc src/skin_mesh.cc src/skinning_job.cc
+  SOURCES src/skin_weights.cc src/lbs.cc src/weight_init.cc src/volume.cc src/cor.cc src/skin_mesh.cc src/morph_targets.cc src/skinning_job.cc
     ${rigsolve_kernel_units}
   PUBLIC_DEPS rigsolve::rig Threads::Threads)
 target_include_directories(rigsolve_skin PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)

@@ -22,13 +22,13 @@ file(MAKE_DIRECTORY ${RIGSOLVE_TEST_OUTPUT})
 
 find_package(Ceres REQUIRED)
 rigsolve_add_test(rig_test
-  SOURCES rig/status_test.cc rig/transform_test.cc rig/skeleton_test.cc rig/fk_test.cc rig/animation_test.cc
+  SOURCES rig/status_test.cc rig/transform_test.cc rig/skeleton_test.cc rig/fk_test.cc rig/animation_test.cc rig/morph_weights_test.cc
   LIBS rigsolve::rig Ceres::ceres)
 rigsolve_add_test(skin_test
-  SOURCES skin/skin_weights_test.cc skin/lbs_test.cc skin/skinning_methods_test.cc skin/weight_init_test.cc skin/volume_test.cc skin/skinning_job_test.cc
+  SOURCES skin/skin_weights_test.cc skin/lbs_test.cc skin/skinning_methods_test.cc skin/weight_init_test.cc skin/volume_test.cc skin/skinning_job_test.cc skin/morph_targets_test.cc
   LIBS rigsolve::skin rigsolve::io Ceres::ceres)
 rigsolve_add_test(io_test
-  SOURCES io/gltf_reader_test.cc io/gltf_writer_test.cc io/gltf_edit_test.cc io/obj_test.cc
+  SOURCES io/gltf_reader_test.cc io/gltf_writer_test.cc io/gltf_edit_test.cc io/obj_test.cc io/gltf_morph_test.cc io/mesh_sequence_morph_test.cc
   LIBS rigsolve::io nlohmann_json::nlohmann_json)
 
 # Tests write .glb files into RIGSOLVE_TEST_OUTPUT; each requires the fixture `glb_output`, whose setup
@@ -50,6 +50,15 @@ if(TARGET rigsolve_cli)
     COMMAND ${RIGSOLVE_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/io/pose_reference_test.py
       --rigsolve $<TARGET_FILE:rigsolve_cli> --data ${RIGSOLVE_GLTF_SAMPLES} --out ${RIGSOLVE_TEST_OUTPUT}/pose_reference)
   set_tests_properties(gltf_pose_reference PROPERTIES SKIP_RETURN_CODE 77 FIXTURES_REQUIRED glb_output LABELS cli)
+  # Morph targets with skinning: three.js (tools/threejs_reference) against gltf_reference.py on generated,
+  # validated files and on the shared samples, and rigsolve pose against three.js (skips without Node.js,
+  # three or the validator: scripts/install_deps.sh --tests installs them).
+  add_test(NAME gltf_morph_reference
+    COMMAND ${RIGSOLVE_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/io/morph_reference_test.py
+      --rigsolve $<TARGET_FILE:rigsolve_cli> --data ${RIGSOLVE_GLTF_SAMPLES} --out ${RIGSOLVE_TEST_OUTPUT}/morph_reference
+      --node=${RIGSOLVE_NODE} --validator ${PROJECT_SOURCE_DIR}/tools/gltf_validator
+      --threejs ${PROJECT_SOURCE_DIR}/tools/threejs_reference)
+  set_tests_properties(gltf_morph_reference PROPERTIES SKIP_RETURN_CODE 77 FIXTURES_REQUIRED glb_output LABELS cli)
   add_test(NAME cli
     COMMAND ${RIGSOLVE_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/tools/cli_test.py
       --rigsolve $<TARGET_FILE:rigsolve_cli> --data ${RIGSOLVE_GLTF_SAMPLES} --out ${RIGSOLVE_TEST_OUTPUT}/cli)
@@ -142,6 +151,7 @@ endif()
 rigsolve_add_test(fitting_test
   SOURCES
     fitting/pose_fit_test.cc
+    fitting/pose_fit_morph_test.cc
     fitting/weight_fit_test.cc
     fitting/transform_fit_test.cc
     fitting/decompose_test.cc

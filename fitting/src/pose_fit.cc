@@ -81,6 +81,7 @@ struct PoseFitter::Impl {
   SkinWeights weights;              // normalised copy
   std::unique_ptr<IkRig> own_rig;   // when options.rig is null
   const IkRig* rig = nullptr;
+  Points3d morphed_rest;            // rest + the character's morph, when it has one (character.rest points here)
   PoseFitProblem problem;
   bool markers = false;
   int num_obs = 0;
@@ -143,6 +144,14 @@ static Result<std::unique_ptr<PoseFitter::Impl>> MakeImpl(const FitCharacter& ch
   RIGSOLVE_RETURN_IF_ERROR(options.Validate());
   auto impl = std::make_unique<PoseFitter::Impl>();
   impl->character = character;
+  if (!character.morph_targets.empty() || !character.morph_weights.empty()) {
+    Status morphed = ApplyMorphTargets(*character.rest, character.morph_targets, character.morph_weights,
+                                       MorphAttribute::kPositions, &impl->morphed_rest);
+    if (!morphed.ok()) return morphed.WithContext("pose fit: the character's morph");
+    impl->character.rest = &impl->morphed_rest;
+    impl->character.morph_targets = {};
+    impl->character.morph_weights = {};
+  }
   impl->options = options;
   impl->weights = *character.weights;
   impl->weights.Normalize();
@@ -157,7 +166,7 @@ static Result<std::unique_ptr<PoseFitter::Impl>> MakeImpl(const FitCharacter& ch
     impl->own_rig = std::make_unique<IkRig>(std::move(rig).value());
     impl->rig = impl->own_rig.get();
   }
-  impl->diagonal = Diagonal(*character.rest);
+  impl->diagonal = Diagonal(*impl->character.rest);
   return impl;
 }
 

@@ -118,6 +118,14 @@ bool PoseFinite(const Pose& pose) {
 
 }  // namespace
 
+const char* IkBackendName(IkBackend backend) {
+  switch (backend) {
+    case IkBackend::kBuiltin: return "builtin";
+    case IkBackend::kCeres: return "ceres";
+  }
+  return "unknown";
+}
+
 const char* IkStartName(IkStart start) {
   switch (start) {
     case IkStart::kPose: return "pose";
@@ -154,7 +162,7 @@ bool IkSolverOptions::IsValid(std::string* error) const {
                 "towards the pose passed in)");
   }
   if (max_joint_step > 0 && backend == IkBackend::kCeres) {
-    return fail("max_joint_step > 0 applies to the built-in solver only (IkBackend::kProjectedLm), not to IkBackend::kCeres");
+    return fail("max_joint_step > 0 applies to the built-in solver only (IkBackend::kBuiltin), not to IkBackend::kCeres");
   }
   if (!(initial_trust_region_radius > 0) || !std::isfinite(initial_trust_region_radius)) {
     return fail("initial_trust_region_radius must be finite and > 0");
@@ -168,7 +176,7 @@ bool IkSolverOptions::IsValid(std::string* error) const {
   if (!(function_tolerance >= 0) || !(gradient_tolerance >= 0) || !(parameter_tolerance >= 0)) {
     return fail("function_tolerance, gradient_tolerance and parameter_tolerance must be >= 0");
   }
-  if (backend != IkBackend::kProjectedLm && backend != IkBackend::kCeres) return fail("backend is not a known IkBackend");
+  if (backend != IkBackend::kBuiltin && backend != IkBackend::kCeres) return fail("backend is not a known IkBackend");
   if (start != IkStart::kPose && start != IkStart::kRest && start != IkStart::kMidRange) return fail("start is not a known IkStart");
   return true;
 }
@@ -1077,7 +1085,7 @@ void IkSolver::Solve(std::span<const IkTarget> targets, Pose* pose, IkReport* re
   auto run_attempt = [&](bool reg, bool last) -> IkAttemptEnd {
     const int cap = last ? std::numeric_limits<int>::max() : o.max_iterations_per_attempt;
     IkAttemptEnd end;
-    if (s.ceres) {
+    if (o.backend == IkBackend::kCeres) {  // s.ceres is made by Create / SetOptions; kept after a switch back
       int used = 0;
       end = s.ceres->Run(x.data(), cap, reg, &used);
       s.iterations_used += used;
@@ -1102,7 +1110,7 @@ void IkSolver::Solve(std::span<const IkTarget> targets, Pose* pose, IkReport* re
   };
   // Per-frame step box (warm starts, max_joint_step): first a solve within it; when that misses the
   // targets, the ordinary solve below finds x_far and the answer moves towards it by at most the step.
-  const bool step_capped = o.start == IkStart::kPose && o.max_joint_step > 0 && !s.ceres;
+  const bool step_capped = o.start == IkStart::kPose && o.max_joint_step > 0 && o.backend == IkBackend::kBuiltin;
   bool held_back = false;
   int box_attempts = 0;  // the solve within the step box counts as an attempt (restarts = attempts - 1)
   if (step_capped) {

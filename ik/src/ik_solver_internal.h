@@ -1,5 +1,6 @@
 // Internals of IkSolver shared by its two translation units: ik_solver.cc (problem evaluation, the
-// projected Levenberg-Marquardt, restarts, reports) and ik_solver_ceres.cc (the ceres::Problem backend).
+// built-in projected Levenberg-Marquardt IkBackend::kBuiltin, restarts, reports) and ik_solver_ceres.cc
+// (IkBackend::kCeres, the ceres::Problem backend).
 #pragma once
 
 #include <chrono>
@@ -57,7 +58,8 @@ struct IkSolver::Impl {
   std::vector<int> fk_joints;  // joints whose model transform the targets need, in skeleton order
   // Jacobian sparsity: slot k's rows are non-zero only in columns cols[cols_begin[k], cols_begin[k+1]);
   // slots a and b share the column runs [begin, end) stored pairwise in common[common_begin[a * S + b],
-  // common_begin[a * S + b + 1]) (S slots). The projected LM keeps its Jacobian column-major (m x n).
+  // common_begin[a * S + b + 1]) (S slots). The built-in LM (IkBackend::kBuiltin) keeps its Jacobian
+  // column-major (m x n).
   std::vector<int> cols, cols_begin, common, common_begin;
   std::vector<double> lower, upper, rest_params;
 

@@ -6,9 +6,12 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <cmath>
+#include <limits>
 #include <cstring>
 #include <map>
 #include <set>
+#include <tuple>
 #include <utility>
 
 #include "gltf_encode.h"
@@ -32,8 +35,24 @@ bool SameChannel(const AnimationChannel& a, const AnimationChannel& b) {
   return a.target == b.target && a.path == b.path && a.interpolation == b.interpolation && a.times == b.times &&
          a.values == b.values;
 }
+bool SameMorphChannel(const MorphWeightChannel& a, const MorphWeightChannel& b) {
+  return a.target == b.target && a.interpolation == b.interpolation && a.num_weights == b.num_weights &&
+         a.times == b.times && a.values == b.values;
+}
 bool SameAnimation(const Animation& a, const Animation& b) {
-  return a.name == b.name && std::equal(a.channels.begin(), a.channels.end(), b.channels.begin(), b.channels.end(), SameChannel);
+  return a.name == b.name && std::equal(a.channels.begin(), a.channels.end(), b.channels.begin(), b.channels.end(), SameChannel) &&
+         std::equal(a.morph_channels.begin(), a.morph_channels.end(), b.morph_channels.begin(), b.morph_channels.end(),
+                    SameMorphChannel);
+}
+// Displacements, where none (0 rows) and all zero are the same (Python holds absent ones as zeros).
+bool SameDisplacements(const Points3d& a, const Points3d& b) {
+  if (a.rows() == 0 || b.rows() == 0) return (a.rows() == 0 || a.isZero(0)) && (b.rows() == 0 || b.isZero(0));
+  return SamePoints(a, b);
+}
+bool SameTargets(const std::vector<MorphTarget>& a, const std::vector<MorphTarget>& b) {
+  return std::equal(a.begin(), a.end(), b.begin(), b.end(), [](const MorphTarget& x, const MorphTarget& y) {
+    return SameDisplacements(x.positions, y.positions) && SameDisplacements(x.normals, y.normals);
+  });
 }
 
 const Skin* FindReadSkin(const GltfDocument& read, int source_skin) {
@@ -412,7 +431,51 @@ class Editor {
   bool PrimitiveChanged(const MeshPrimitive& p, const MeshPrimitive& r) const {
     return !SamePoints(p.positions, r.positions) || !SamePoints(p.normals, r.normals) || p.colors.rows() != 0 ||
            p.indices != r.indices || !SameWeights(p.weights, r.weights) ||
-           (SameWeights(p.weights, r.weights) && NeedsRenormalising(r));
+           (SameWeights(p.weights, r.weights) && NeedsRenormalising(r)) || !SameTargets(p.morph_targets, r.morph_targets);
+  }
+
+  // The node's default morph weights where the document changed them (the node's own weights override
+  // the mesh's, which other nodes may show).
+  Status EditMorphWeights(const Mesh& mesh, const Mesh& read) {
+    if (mesh.morph_weights == read.morph_weights) return Status::Ok();
+    const size_t targets = mesh.primitives.empty() ? 0 : mesh.primitives[0].morph_targets.size();
+    if (mesh.morph_weights.size() != targets) {
+      return InvalidArgument(std::to_string(mesh.morph_weights.size()) + " morph weights for " + std::to_string(targets) +
+                             " morph targets");
+    }
+    Json weights = Json::array();
+    for (double w : mesh.morph_weights) {
+      if (!(std::abs(w) <= std::numeric_limits<float>::max())) return InvalidArgument("a morph weight is not finite as a float");
+      weights.push_back(w);
+    }
+    Array("nodes")[mesh.source_node]["weights"] = std::move(weights);
+    return Status::Ok();
+  }
+
+  // A primitive's morph-target displacements where the document changed them (their count is the
+  // file's: WhyNotEditable). A displacement removed is written as zeros: the same shape, and a target
+  // keeps an attribute (glTF wants one).
+  Status EditTargets(const MeshPrimitive& p, const MeshPrimitive& r, Json* prim) {
+    Json& targets = (*prim)["targets"];
+    const Eigen::Index nv = p.positions.rows();
+    AccessorData data;
+    for (size_t t = 0; t < p.morph_targets.size(); ++t) {
+      const MorphTarget& mt = p.morph_targets[t];
+      const MorphTarget& rt = r.morph_targets[t];
+      for (const auto& [name, now, then] : {std::tuple<const char*, const Points3d*, const Points3d*>{"POSITION", &mt.positions, &rt.positions},
+                                            {"NORMAL", &mt.normals, &rt.normals}}) {
+        if (SameDisplacements(*now, *then)) continue;
+        const Points3d zero = now->rows() == 0 ? Points3d::Zero(nv, 3) : Points3d();
+        RIGSOLVE_RETURN_IF_ERROR(EncodeDisplacements(now->rows() == 0 ? zero : *now, nv, &data)
+                                     .WithContext("morph target " + std::to_string(t) + " " + name));
+        if (std::string(name) == "NORMAL") {
+          data.min.clear();
+          data.max.clear();
+        }
+        targets[t][name] = SetAccessor(IntAt(targets[t], name), data);
+      }
+    }
+    return Status::Ok();
   }
 
   // The glTF mesh that node `n` may edit: `gm` itself when no other node shows it, else a copy (its
@@ -438,6 +501,7 @@ class Editor {
   Status EditMesh(const Mesh& mesh) {
     const Mesh& read = *FindReadMesh(read_, mesh.source_node);
     if (mesh.skin < 0) return BakeMesh(mesh);
+    RIGSOLVE_RETURN_IF_ERROR(EditMorphWeights(mesh, read));
     bool changed = false;
     for (const MeshPrimitive& p : mesh.primitives) changed |= PrimitiveChanged(p, *FindReadPrimitive(read, p.source_primitive));
     if (!changed) return Status::Ok();
@@ -490,12 +554,15 @@ class Editor {
     if (tangents) Loss("TANGENTS_NOT_POSED", "mesh '" + mesh.name + "': tangents are not posed; the baked mesh has none");
     Json node = {{"mesh", gm}};
     if (nodes[n].contains("name")) node["name"] = nodes[n]["name"];
-    if (nodes[n].contains("weights")) node["weights"] = nodes[n]["weights"];
+    // The baked positions hold the document's morph weights; its targets stay, at those weights.
+    if (!mesh.morph_weights.empty()) node["weights"] = mesh.morph_weights;
+    else if (nodes[n].contains("weights")) node["weights"] = nodes[n]["weights"];
     nodes[n].erase("mesh");
     nodes[n].erase("skin");
     nodes[n].erase("weights");
     nodes.push_back(std::move(node));
     const int baked = static_cast<int>(nodes.size()) - 1;
+    baked_node_[n] = baked;  // its weights channels follow the mesh
     // The scenes that show node n show it through its root.
     int root = n;
     for (bool moved = true; moved;) {
@@ -552,6 +619,7 @@ class Editor {
       }
       prim->erase("mode");  // triangle lists (strips and fans were read as lists)
     }
+    if (!SameTargets(p.morph_targets, r.morph_targets)) RIGSOLVE_RETURN_IF_ERROR(EditTargets(p, r, prim));
     if (!SameWeights(p.weights, r.weights)) {
       RIGSOLVE_RETURN_IF_ERROR(EditWeights(mesh, p, &attributes));
     } else if (NeedsRenormalising(r)) {
@@ -657,6 +725,48 @@ class Editor {
     (*node)["scale"] = {t.scale.x(), t.scale.y(), t.scale.z()};
   }
 
+  // The morph targets of node n's mesh in the file (0 without a mesh).
+  int FileTargetCount(int n) {
+    const int gm = IntAt(Array("nodes")[n], "mesh");
+    if (gm < 0 || gm >= static_cast<int>(Array("meshes").size())) return 0;
+    const Json& primitives = Get(Array("meshes")[gm], "primitives");
+    return primitives.empty() ? 0 : static_cast<int>(Get(primitives[0], "targets").size());
+  }
+
+  // An animation's morph-weight channels (one per node, the later winning, as SampleMorphWeights does).
+  Status NewMorphChannels(const Animation& a, std::vector<std::pair<std::vector<uint8_t>, int>>* input_of_times,
+                          Json* samplers, Json* channels) {
+    std::map<int, size_t> channel_of_node;
+    std::vector<int> order;
+    const int num_nodes = static_cast<int>(Array("nodes").size());
+    for (size_t i = 0; i < a.morph_channels.size(); ++i) {
+      const MorphWeightChannel& c = a.morph_channels[i];
+      const std::string where = "morph weight channel " + std::to_string(i);
+      if (c.target < 0 || c.target >= num_nodes) {
+        return OutOfRange(where + " targets node " + std::to_string(c.target) + ", not in the file");
+      }
+      const int node = NodeShowing(c.target);
+      if (FileTargetCount(node) != c.num_weights) {
+        return InvalidArgument(where + " has " + std::to_string(c.num_weights) + " weights; node " + std::to_string(node) +
+                               "'s mesh has " + std::to_string(FileTargetCount(node)) + " morph targets");
+      }
+      if (channel_of_node.emplace(node, i).second) order.push_back(node);
+      else channel_of_node[node] = i;
+    }
+    for (int node : order) {
+      const size_t i = channel_of_node[node];
+      AccessorData times, values;
+      Interpolation interpolation;
+      RIGSOLVE_RETURN_IF_ERROR(EncodeMorphChannel(a.morph_channels[i], &times, &values, &interpolation)
+                                   .WithContext("morph weight channel " + std::to_string(i)));
+      auto t = std::find_if(input_of_times->begin(), input_of_times->end(), [&](const auto& e) { return e.first == times.bytes; });
+      if (t == input_of_times->end()) t = input_of_times->insert(t, {times.bytes, SetAccessor(-1, times)});
+      samplers->push_back({{"input", t->second}, {"output", SetAccessor(-1, values)}, {"interpolation", InterpolationName(interpolation)}});
+      channels->push_back({{"sampler", samplers->size() - 1}, {"target", {{"node", node}, {"path", "weights"}}}});
+    }
+    return Status::Ok();
+  }
+
   // One animation of the document, written anew: its channels (one per target and path, the later
   // winning, as SampleAnimation does), then the channels of `carried` that rigsolve does not read.
   Status NewAnimation(const Animation& a, const Json* carried, Json* out) {
@@ -689,13 +799,14 @@ class Editor {
       samplers.push_back({{"input", t->second}, {"output", SetAccessor(-1, values)}, {"interpolation", InterpolationName(interpolation)}});
       channels.push_back({{"sampler", samplers.size() - 1}, {"target", {{"node", c.target}, {"path", ChannelPathName(c.path)}}}});
     }
+    RIGSOLVE_RETURN_IF_ERROR(NewMorphChannels(a, &input_of_times, &samplers, &channels));
     if (carried != nullptr) {
       const Json& old_samplers = Get(*carried, "samplers");
       for (const Json& c : carried->value("channels", Json::array())) {
         const Json& target_path = Get(Get(c, "target"), "path");
         const std::string path = target_path.is_string() ? target_path.get<std::string>() : "";
         const int sampler = IntAt(c, "sampler");
-        if (path == "translation" || path == "rotation" || path == "scale") continue;
+        if (path == "translation" || path == "rotation" || path == "scale" || path == "weights") continue;
         if (sampler < 0 || sampler >= static_cast<int>(old_samplers.size())) continue;
         samplers.push_back(old_samplers[sampler]);
         Json copy = c;
@@ -708,6 +819,23 @@ class Editor {
     (*out)["samplers"] = std::move(samplers);
     (*out)["channels"] = std::move(channels);
     return Status::Ok();
+  }
+
+  // Weights channels of a mesh that BakeMesh moved to a new node target that node.
+  void RetargetBakedWeights(Json* animation) const {
+    if (baked_node_.empty() || !animation->contains("channels")) return;
+    for (Json& c : (*animation)["channels"]) {
+      const Json& target = Get(c, "target");
+      const Json& path = Get(target, "path");
+      const auto moved = baked_node_.find(IntAt(target, "node"));
+      if (path.is_string() && path.get<std::string>() == "weights" && moved != baked_node_.end()) {
+        c["target"]["node"] = moved->second;
+      }
+    }
+  }
+  int NodeShowing(int node) const {
+    const auto moved = baked_node_.find(node);
+    return moved == baked_node_.end() ? node : moved->second;
   }
 
   // Animations equal to ones read pass through; others are written anew, carrying what rigsolve does not
@@ -725,6 +853,7 @@ class Editor {
       if (match < source.size()) {
         used[match] = true;
         out.push_back(source[match]);
+        RetargetBakedWeights(&out.back());
         continue;
       }
       const Json* carried = nullptr;
@@ -756,6 +885,7 @@ class Editor {
   std::map<int, std::vector<std::pair<std::vector<uint8_t>, int>>> replacement_;
   std::vector<std::vector<int>> slots_;                       // per skin: skeleton joint of each slot
   std::vector<std::vector<int>> slot_of_joint_;               // per skin: slot of each joint, -1 if none
+  std::map<int, int> baked_node_;                             // node of a baked mesh -> the node now showing it
 };
 
 void AppendU32(std::vector<uint8_t>* out, uint32_t v) {
@@ -792,6 +922,9 @@ std::string WhyNotEditable(const GltfDocument& doc) {
       }
       if (p.positions.rows() != rp->positions.rows()) {
         return "mesh '" + mesh.name + "' primitive " + std::to_string(p.source_primitive) + " has another vertex count";
+      }
+      if (p.morph_targets.size() != rp->morph_targets.size()) {
+        return "mesh '" + mesh.name + "' primitive " + std::to_string(p.source_primitive) + " has another number of morph targets";
       }
     }
     if (primitives.size() != r->primitives.size()) return "mesh '" + mesh.name + "' lost primitives";
@@ -853,7 +986,7 @@ std::vector<Diagnostic> GltfUncarriedParts(const GltfDocument& document) {
   add("MATERIALS", count("materials"), "materials");
   add("TEXTURES", count("textures"), "textures");
   add("IMAGES", count("images"), "images");
-  int uv = 0, colors = 0, tangents = 0, targets = 0, unskinned = 0;
+  int uv = 0, colors = 0, tangents = 0, target_attributes = 0, unskinned = 0;
   std::set<int> skinned_meshes;
   for (const Json& node : Get(j, "nodes")) {
     if (node.contains("skin")) skinned_meshes.insert(io_internal::IntAt(node, "mesh"));
@@ -867,13 +1000,16 @@ std::vector<Diagnostic> GltfUncarriedParts(const GltfDocument& document) {
         colors += name.rfind("COLOR_", 0) == 0;
         tangents += name == "TANGENT";
       }
-      targets += static_cast<int>(Get(p, "targets").size());
+      // POSITION and NORMAL displacements are the document's (MeshPrimitive::morph_targets).
+      for (const Json& t : Get(p, "targets")) {
+        for (const auto& [name, a] : t.items()) target_attributes += name != "POSITION" && name != "NORMAL";
+      }
     }
   }
   add("UV_SETS", uv, "UV sets (TEXCOORD_n) over all primitives");
   add("VERTEX_COLORS", colors, "vertex colour sets (COLOR_n)");
   add("TANGENTS", tangents, "primitives with tangents");
-  add("MORPH_TARGETS", targets, "morph targets");
+  add("MORPH_TARGET_ATTRIBUTES", target_attributes, "morph-target displacements other than POSITION and NORMAL (tangents)");
   add("UNSKINNED_MESHES", unskinned, "unskinned meshes");
   add("CAMERAS", count("cameras"), "cameras");
   const Json& ext = Get(j, "extensions");

@@ -268,19 +268,67 @@ Status EncodeMatrices(const std::vector<Affine3<double>>& matrices, const std::s
   return Status::Ok();
 }
 
-Status EncodeChannel(const AnimationChannel& c, AccessorData* times_out, AccessorData* values_out,
-                     Interpolation* interpolation) {
-  *times_out = AccessorData{};
-  *values_out = AccessorData{};
-  std::vector<float> times(c.times.size());
-  for (size_t k = 0; k < c.times.size(); ++k) {
-    if (!ToFloat(c.times[k], &times[k])) return InvalidArgument("key time " + std::to_string(k) + " is past float range");
+namespace {
+
+// Key times as a float SCALAR accessor with min / max: non-negative and still increasing as floats.
+Status EncodeTimes(const std::vector<double>& key_times, AccessorData* out) {
+  *out = AccessorData{};
+  std::vector<float> times(key_times.size());
+  for (size_t k = 0; k < key_times.size(); ++k) {
+    if (!ToFloat(key_times[k], &times[k])) return InvalidArgument("key time " + std::to_string(k) + " is past float range");
     if (times[k] < 0) return InvalidArgument("key time " + std::to_string(k) + " is negative (glTF times are >= 0)");
     if (k > 0 && !(times[k] > times[k - 1])) {
       return InvalidArgument("key times " + std::to_string(k - 1) + " and " + std::to_string(k) +
                              " are equal once rounded to float");
     }
   }
+  SetBytes(times, out);
+  out->component_type = kFloat;
+  out->components = 1;
+  out->count = times.size();
+  out->target = 0;
+  if (!times.empty()) {
+    out->min = {times.front()};
+    out->max = {times.back()};
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
+Status EncodeMorphChannel(const MorphWeightChannel& c, AccessorData* times_out, AccessorData* values_out,
+                          Interpolation* interpolation) {
+  RIGSOLVE_RETURN_IF_ERROR(EncodeTimes(c.times, times_out));
+  *values_out = AccessorData{};
+  std::vector<float> values(c.values.size());
+  for (size_t i = 0; i < c.values.size(); ++i) {
+    if (!ToFloat(c.values[i], &values[i])) return InvalidArgument("weight value " + std::to_string(i) + " is past float range");
+  }
+  *interpolation = c.interpolation;
+  const size_t n = static_cast<size_t>(c.num_weights);
+  if (c.interpolation == Interpolation::kCubicSpline && c.times.size() == 1) {
+    values = std::vector<float>(values.begin() + static_cast<std::ptrdiff_t>(n), values.begin() + static_cast<std::ptrdiff_t>(2 * n));
+    *interpolation = Interpolation::kStep;
+  }
+  SetBytes(values, values_out);
+  values_out->component_type = kFloat;
+  values_out->components = 1;
+  values_out->count = values.size();
+  values_out->target = 0;
+  return Status::Ok();
+}
+
+Status EncodeDisplacements(const Points3d& displacements, Eigen::Index num_vertices, AccessorData* out) {
+  if (displacements.rows() != num_vertices) {
+    return InvalidArgument(std::to_string(displacements.rows()) + " displacements for " + std::to_string(num_vertices) + " vertices");
+  }
+  return EncodePositions(displacements, out);
+}
+
+Status EncodeChannel(const AnimationChannel& c, AccessorData* times_out, AccessorData* values_out,
+                     Interpolation* interpolation) {
+  RIGSOLVE_RETURN_IF_ERROR(EncodeTimes(c.times, times_out));
+  *values_out = AccessorData{};
   const bool rotation = c.path == ChannelPath::kRotation;
   const bool cubic = c.interpolation == Interpolation::kCubicSpline;
   const int width = rotation ? 4 : 3;
@@ -302,15 +350,6 @@ Status EncodeChannel(const AnimationChannel& c, AccessorData* times_out, Accesso
     values.erase(values.begin() + 2 * width, values.end());
     values.erase(values.begin(), values.begin() + width);
     *interpolation = Interpolation::kStep;
-  }
-  SetBytes(times, times_out);
-  times_out->component_type = kFloat;
-  times_out->components = 1;
-  times_out->count = times.size();
-  times_out->target = 0;
-  if (!times.empty()) {
-    times_out->min = {times.front()};
-    times_out->max = {times.back()};
   }
   SetBytes(values, values_out);
   values_out->component_type = kFloat;

@@ -61,5 +61,10 @@ Status EncodeMatrices(const std::vector<Affine3<double>>& matrices, const std::s
 // two keys for a spline; one is a constant either way): `interpolation` says what was written.
 Status EncodeChannel(const AnimationChannel& channel, AccessorData* times, AccessorData* values,
                      Interpolation* interpolation);
+// A morph-weight channel's key times and values (SCALAR, N per key), the same single-key rule.
+Status EncodeMorphChannel(const MorphWeightChannel& channel, AccessorData* times, AccessorData* values,
+                          Interpolation* interpolation);
+// A morph target's V x 3 displacements as float VEC3 with min / max (glTF wants them for POSITION).
+Status EncodeDisplacements(const Points3d& displacements, Eigen::Index num_vertices, AccessorData* out);
 
 }  // namespace rigsolve::io_internal

@@ -364,7 +364,67 @@ class Reader {
       prim.source_primitive = p;
       if (keep) out.primitives.push_back(std::move(prim));
     }
+    RIGSOLVE_RETURN_IF_ERROR(ReadMorphWeights(n, &out));
     doc_.meshes.push_back(std::move(out));
+    return Status::Ok();
+  }
+
+  // The number of morph targets of node n's mesh (0 without a mesh), checked equal across primitives.
+  Result<int> MorphTargetCount(int n) {
+    const tinygltf::Node& node = m_.nodes[n];
+    if (node.mesh < 0 || node.mesh >= static_cast<int>(m_.meshes.size())) return 0;
+    const tinygltf::Mesh& mesh = m_.meshes[node.mesh];
+    const int count = mesh.primitives.empty() ? 0 : static_cast<int>(mesh.primitives[0].targets.size());
+    for (size_t p = 1; p < mesh.primitives.size(); ++p) {
+      if (static_cast<int>(mesh.primitives[p].targets.size()) != count) {
+        return InvalidArgument("mesh " + Str(node.mesh) + ": primitive " + Str(static_cast<int64_t>(p)) + " has " +
+                               Str(static_cast<int64_t>(mesh.primitives[p].targets.size())) +
+                               " morph targets, primitive 0 has " + Str(count) + " (glTF wants the same number)");
+      }
+    }
+    return count;
+  }
+
+  // Default weights (node over mesh over zeros) and target names of node n's mesh.
+  Status ReadMorphWeights(int n, Mesh* out) {
+    const tinygltf::Node& node = m_.nodes[n];
+    const tinygltf::Mesh& mesh = m_.meshes[node.mesh];
+    Result<int> count = MorphTargetCount(n);
+    if (!count.ok()) return count.status();
+    const std::vector<double>& given = node.weights.empty() ? mesh.weights : node.weights;
+    const std::string whose = node.weights.empty() ? "mesh " + Str(node.mesh) : NodeLabel(n);
+    if (*count == 0) {
+      if (!given.empty()) Diagnose("MORPH_WEIGHTS_WITHOUT_TARGETS", whose + ": has weights but no morph targets; ignored");
+      return Status::Ok();
+    }
+    if (!given.empty() && static_cast<int>(given.size()) != *count) {
+      return InvalidArgument(whose + ": " + Str(static_cast<int64_t>(given.size())) + " weights for " + Str(*count) +
+                             " morph targets");
+    }
+    for (double w : given) {
+      if (!std::isfinite(w)) return InvalidArgument(whose + ": a morph target weight is not finite");
+    }
+    out->morph_weights = given.empty() ? std::vector<double>(*count, 0.0) : given;
+    if (mesh.extras.Has("targetNames") && mesh.extras.Get("targetNames").IsArray()) {
+      const tinygltf::Value& names = mesh.extras.Get("targetNames");
+      for (size_t i = 0; i < names.ArrayLen(); ++i) {
+        out->morph_target_names.push_back(names.Get(static_cast<int>(i)).IsString() ? names.Get(static_cast<int>(i)).Get<std::string>() : "");
+      }
+    }
+    return Status::Ok();
+  }
+
+  // A primitive's morph targets: POSITION and NORMAL displacements of v_count vertices each.
+  Status ReadMorphTargets(const tinygltf::Primitive& p, const std::string& label, int64_t v_count, MeshPrimitive* out) {
+    for (size_t t = 0; t < p.targets.size(); ++t) {
+      const std::string tlabel = label + " morph target " + Str(static_cast<int64_t>(t));
+      MorphTarget target;
+      for (const auto& [name, accessor] : p.targets[t]) {
+        if (name == "POSITION") RIGSOLVE_RETURN_IF_ERROR(ReadPoints(accessor, tlabel + " POSITION", v_count, &target.positions));
+        if (name == "NORMAL") RIGSOLVE_RETURN_IF_ERROR(ReadPoints(accessor, tlabel + " NORMAL", v_count, &target.normals));
+      }
+      out->morph_targets.push_back(std::move(target));
+    }
     return Status::Ok();
   }
 
@@ -396,6 +456,7 @@ class Reader {
     RIGSOLVE_RETURN_IF_ERROR(ReadPoints(attr("POSITION"), label + " POSITION", -1, &out->positions));
     const int64_t v_count = out->positions.rows();
     if (attr("NORMAL") >= 0) RIGSOLVE_RETURN_IF_ERROR(ReadPoints(attr("NORMAL"), label + " NORMAL", v_count, &out->normals));
+    RIGSOLVE_RETURN_IF_ERROR(ReadMorphTargets(p, label, v_count, out));
 
     std::vector<uint32_t> corners;
     if (p.indices >= 0) {
@@ -476,6 +537,38 @@ class Reader {
     return Status::Ok();
   }
 
+  static Result<Interpolation> ReadInterpolation(const tinygltf::AnimationSampler& s, const std::string& clabel) {
+    if (s.interpolation.empty() || s.interpolation == "LINEAR") return Interpolation::kLinear;
+    if (s.interpolation == "STEP") return Interpolation::kStep;
+    if (s.interpolation == "CUBICSPLINE") return Interpolation::kCubicSpline;
+    return InvalidArgument(clabel + ": unknown interpolation '" + s.interpolation + "'");
+  }
+
+  // A "weights" channel: N = the target node's morph-target count weights per key.
+  Status ReadMorphChannel(const tinygltf::Animation& a, const tinygltf::AnimationChannel& ch, const std::string& clabel,
+                          Animation* out) {
+    Result<int> count = MorphTargetCount(ch.target_node);
+    if (!count.ok()) return count.status().WithContext(clabel);
+    if (*count == 0) {
+      Diagnose("MORPH_WEIGHTS_SKIPPED", clabel + ": animates the weights of " + NodeLabel(ch.target_node) +
+                                            ", which has no morph targets; skipped");
+      return Status::Ok();
+    }
+    const tinygltf::AnimationSampler& s = a.samplers[ch.sampler];
+    MorphWeightChannel c;
+    c.target = ch.target_node;
+    c.num_weights = *count;
+    Result<Interpolation> interpolation = ReadInterpolation(s, clabel);
+    if (!interpolation.ok()) return interpolation.status();
+    c.interpolation = *interpolation;
+    int nc = 0;
+    int64_t tc = 0, vc = 0;
+    RIGSOLVE_RETURN_IF_ERROR(ReadAccessor(s.input, {TINYGLTF_TYPE_SCALAR}, clabel + " input", &c.times, &nc, &tc));
+    RIGSOLVE_RETURN_IF_ERROR(ReadAccessor(s.output, {TINYGLTF_TYPE_SCALAR}, clabel + " output", &c.values, &nc, &vc));
+    out->morph_channels.push_back(std::move(c));
+    return Status::Ok();
+  }
+
   Status ReadAnimation(int index) {
     const tinygltf::Animation& a = m_.animations[index];
     Animation out;
@@ -501,16 +594,15 @@ class Reader {
       else if (ch.target_path == "scale") out_c.path = ChannelPath::kScale;
       else if (ch.target_path == "rotation") { out_c.path = ChannelPath::kRotation; want = 4; }
       else if (ch.target_path == "weights") {
-        Diagnose("MORPH_WEIGHTS_SKIPPED", clabel + ": morph target weights are not supported; skipped");
+        RIGSOLVE_RETURN_IF_ERROR(ReadMorphChannel(a, ch, clabel, &out));
         continue;
       } else {
         return InvalidArgument(clabel + ": unknown target path '" + ch.target_path + "'");
       }
       const tinygltf::AnimationSampler& s = a.samplers[ch.sampler];
-      if (s.interpolation.empty() || s.interpolation == "LINEAR") out_c.interpolation = Interpolation::kLinear;
-      else if (s.interpolation == "STEP") out_c.interpolation = Interpolation::kStep;
-      else if (s.interpolation == "CUBICSPLINE") out_c.interpolation = Interpolation::kCubicSpline;
-      else return InvalidArgument(clabel + ": unknown interpolation '" + s.interpolation + "'");
+      Result<Interpolation> interpolation = ReadInterpolation(s, clabel);
+      if (!interpolation.ok()) return interpolation.status();
+      out_c.interpolation = *interpolation;
       std::vector<double> times, values;
       int nc = 0;
       int64_t tc = 0, vc = 0;

@@ -194,6 +194,28 @@ Status WritePrimitive(const MeshPrimitive& p, const Skeleton* skeleton, int infl
     out->indices = buffer->Add(data);
   }
 
+  for (size_t t = 0; t < p.morph_targets.size(); ++t) {
+    const MorphTarget& target = p.morph_targets[t];
+    std::map<std::string, int> attributes;
+    if (target.positions.rows() != 0) {
+      RIGSOLVE_RETURN_IF_ERROR(io_internal::EncodeDisplacements(target.positions, num_vertices, &data)
+                                   .WithContext("morph target " + std::to_string(t) + " POSITION"));
+      attributes["POSITION"] = buffer->Add(data);
+    }
+    if (target.normals.rows() != 0) {
+      RIGSOLVE_RETURN_IF_ERROR(io_internal::EncodeDisplacements(target.normals, num_vertices, &data)
+                                   .WithContext("morph target " + std::to_string(t) + " NORMAL"));
+      data.min.clear();
+      data.max.clear();
+      attributes["NORMAL"] = buffer->Add(data);
+    }
+    // glTF wants every target to displace something: an empty one displaces positions by zero.
+    if (attributes.empty()) {
+      RIGSOLVE_RETURN_IF_ERROR(io_internal::EncodeDisplacements(Points3d::Zero(num_vertices, 3), num_vertices, &data));
+      attributes["POSITION"] = buffer->Add(data);
+    }
+    out->targets.push_back(std::move(attributes));
+  }
   if (skeleton == nullptr) return Status::Ok();  // a static mesh: weights, if any, are not written
   std::vector<AccessorData> joints, weights;
   RIGSOLVE_RETURN_IF_ERROR(io_internal::EncodeWeights(p.weights, num_vertices, skeleton->num_joints(), influence_sets,
@@ -205,8 +227,9 @@ Status WritePrimitive(const MeshPrimitive& p, const Skeleton* skeleton, int infl
   return Status::Ok();
 }
 
+// Writes the mesh's node; `node_of_source` maps mesh.source_node to it, for morph-weight channels.
 Status WriteMesh(const Mesh& mesh, const GltfDocument& document, int influence_sets, tinygltf::Model* model,
-                 BufferBuilder* buffer, std::vector<int>* scene_nodes) {
+                 BufferBuilder* buffer, std::vector<int>* scene_nodes, std::map<int, int>* node_of_source) {
   RIGSOLVE_RETURN_IF_ERROR(CheckName(mesh.name, "mesh"));
   if (mesh.skin < -1 || mesh.skin >= static_cast<int>(document.skins.size())) {
     return OutOfRange("skin index " + std::to_string(mesh.skin) + " is not -1 or in [0, " +
@@ -214,8 +237,38 @@ Status WriteMesh(const Mesh& mesh, const GltfDocument& document, int influence_s
   }
   if (mesh.primitives.empty()) return InvalidArgument("mesh has no primitives");
   const Skeleton* skeleton = mesh.skin >= 0 ? &document.skins[mesh.skin].skeleton : nullptr;
+  const size_t targets = mesh.primitives[0].morph_targets.size();
+  for (size_t i = 1; i < mesh.primitives.size(); ++i) {
+    if (mesh.primitives[i].morph_targets.size() != targets) {
+      return InvalidArgument("primitive " + std::to_string(i) + " has " + std::to_string(mesh.primitives[i].morph_targets.size()) +
+                             " morph targets, primitive 0 has " + std::to_string(targets) + " (glTF wants the same number)");
+    }
+  }
+  if (!mesh.morph_weights.empty() && mesh.morph_weights.size() != targets) {
+    return InvalidArgument(std::to_string(mesh.morph_weights.size()) + " morph weights for " + std::to_string(targets) +
+                           " morph targets");
+  }
   tinygltf::Mesh out;
   out.name = mesh.name;
+  for (double w : mesh.morph_weights) {
+    float f = 0;
+    if (!ToFloat(w, &f)) return InvalidArgument("a morph weight is not finite as a float");
+  }
+  if (AnyMorphWeight(mesh.morph_weights)) out.weights = mesh.morph_weights;
+  if (!mesh.morph_target_names.empty()) {
+    if (mesh.morph_target_names.size() != targets) {
+      return InvalidArgument(std::to_string(mesh.morph_target_names.size()) + " morph target names for " +
+                             std::to_string(targets) + " morph targets");
+    }
+    tinygltf::Value::Array names;
+    for (const std::string& name : mesh.morph_target_names) {
+      RIGSOLVE_RETURN_IF_ERROR(CheckName(name, "morph target"));
+      names.emplace_back(name);
+    }
+    tinygltf::Value::Object extras;
+    extras["targetNames"] = tinygltf::Value(std::move(names));
+    out.extras = tinygltf::Value(std::move(extras));
+  }
   for (size_t i = 0; i < mesh.primitives.size(); ++i) {
     tinygltf::Primitive prim;
     RIGSOLVE_RETURN_IF_ERROR(WritePrimitive(mesh.primitives[i], skeleton, influence_sets, buffer, &prim)
@@ -227,13 +280,57 @@ Status WriteMesh(const Mesh& mesh, const GltfDocument& document, int influence_s
   node.name = mesh.name;
   node.mesh = static_cast<int>(model->meshes.size()) - 1;
   node.skin = mesh.skin;
+  if (mesh.source_node >= 0) (*node_of_source)[mesh.source_node] = static_cast<int>(model->nodes.size());
   scene_nodes->push_back(static_cast<int>(model->nodes.size()));
   model->nodes.push_back(std::move(node));
   return Status::Ok();
 }
 
-Status WriteAnimation(const Animation& animation, const GltfDocument& document,
-                      const std::vector<SkinNodes>& skin_nodes, tinygltf::Model* model, BufferBuilder* buffer) {
+// An animation's morph-weight channels on the meshes written (node_of_source; channels on no written
+// mesh are dropped), the later channel of a node winning.
+Status WriteMorphChannels(const Animation& animation, const GltfDocument& document, const std::map<int, int>& node_of_source,
+                          std::vector<std::pair<std::vector<uint8_t>, int>>* input_of_times, BufferBuilder* buffer,
+                          tinygltf::Animation* out) {
+  std::map<int, size_t> channel_of_node;
+  std::vector<int> order;
+  for (size_t i = 0; i < animation.morph_channels.size(); ++i) {
+    const MorphWeightChannel& c = animation.morph_channels[i];
+    auto node = node_of_source.find(c.target);
+    if (node == node_of_source.end()) continue;
+    for (const Mesh& mesh : document.meshes) {
+      if (mesh.source_node == c.target && mesh.primitives[0].morph_targets.size() != static_cast<size_t>(c.num_weights)) {
+        return InvalidArgument("morph weight channel " + std::to_string(i) + " has " + std::to_string(c.num_weights) +
+                               " weights; mesh '" + mesh.name + "' has " + std::to_string(mesh.primitives[0].morph_targets.size()) +
+                               " morph targets");
+      }
+    }
+    if (channel_of_node.emplace(node->second, i).second) order.push_back(node->second);
+    else channel_of_node[node->second] = i;
+  }
+  for (int node : order) {
+    const size_t i = channel_of_node[node];
+    AccessorData times, values;
+    Interpolation interpolation;
+    RIGSOLVE_RETURN_IF_ERROR(io_internal::EncodeMorphChannel(animation.morph_channels[i], &times, &values, &interpolation)
+                                 .WithContext("morph weight channel " + std::to_string(i)));
+    tinygltf::AnimationSampler sampler;
+    auto t = std::find_if(input_of_times->begin(), input_of_times->end(), [&](const auto& e) { return e.first == times.bytes; });
+    if (t == input_of_times->end()) t = input_of_times->insert(t, {times.bytes, buffer->Add(times)});
+    sampler.input = t->second;
+    sampler.output = buffer->Add(values);
+    sampler.interpolation = InterpolationName(interpolation);
+    out->samplers.push_back(std::move(sampler));
+    tinygltf::AnimationChannel channel;
+    channel.sampler = static_cast<int>(out->samplers.size()) - 1;
+    channel.target_node = node;
+    channel.target_path = "weights";
+    out->channels.push_back(std::move(channel));
+  }
+  return Status::Ok();
+}
+
+Status WriteAnimation(const Animation& animation, const GltfDocument& document, const std::vector<SkinNodes>& skin_nodes,
+                      const std::map<int, int>& node_of_source, tinygltf::Model* model, BufferBuilder* buffer) {
   RIGSOLVE_RETURN_IF_ERROR(animation.Validate());
   RIGSOLVE_RETURN_IF_ERROR(CheckName(animation.name, "animation"));
   // (node, path) -> source channel. A later channel on the same target replaces an earlier one, as it
@@ -253,8 +350,6 @@ Status WriteAnimation(const Animation& animation, const GltfDocument& document,
       }
     }
   }
-  if (order.empty()) return Status::Ok();  // nothing in any skeleton: the animation is dropped
-
   tinygltf::Animation out;
   out.name = animation.name;
   std::vector<std::pair<std::vector<uint8_t>, int>> input_of_times;  // shared key-time accessors
@@ -283,6 +378,8 @@ Status WriteAnimation(const Animation& animation, const GltfDocument& document,
     channel.target_path = ChannelPathName(c.path);
     out.channels.push_back(std::move(channel));
   }
+  RIGSOLVE_RETURN_IF_ERROR(WriteMorphChannels(animation, document, node_of_source, &input_of_times, buffer, &out));
+  if (out.channels.empty()) return Status::Ok();  // nothing in any skeleton or mesh: the animation is dropped
   model->animations.push_back(std::move(out));
   return Status::Ok();
 }
@@ -304,14 +401,15 @@ Status BuildModel(const GltfDocument& document, const GltfWriteOptions& options,
     RIGSOLVE_RETURN_IF_ERROR(
         WriteSkin(skin, s, model, &buffer, &scene_nodes, &skin_nodes[s]).WithContext(Label("skin", s, skin.name)));
   }
+  std::map<int, int> node_of_source;
   for (size_t m = 0; m < document.meshes.size(); ++m) {
     const Mesh& mesh = document.meshes[m];
-    RIGSOLVE_RETURN_IF_ERROR(WriteMesh(mesh, document, options.influence_sets, model, &buffer, &scene_nodes)
+    RIGSOLVE_RETURN_IF_ERROR(WriteMesh(mesh, document, options.influence_sets, model, &buffer, &scene_nodes, &node_of_source)
                                  .WithContext(Label("mesh", m, mesh.name)));
   }
   for (size_t a = 0; a < document.animations.size(); ++a) {
     const Animation& anim = document.animations[a];
-    RIGSOLVE_RETURN_IF_ERROR(WriteAnimation(anim, document, skin_nodes, model, &buffer)
+    RIGSOLVE_RETURN_IF_ERROR(WriteAnimation(anim, document, skin_nodes, node_of_source, model, &buffer)
                                  .WithContext(Label("animation", a, anim.name)));
   }
 

@@ -126,6 +126,48 @@ std::vector<uint32_t> TriangleCorners(const MeshPrimitive& primitive) {
   return corners;
 }
 
+namespace {
+
+// The targets of every mesh with parts in `set`, spread over the gathered rows (see SkinnedMeshSet).
+void GatherMorphTargets(const GltfDocument& doc, SkinnedMeshSet* set) {
+  const Eigen::Index total = set->rest.rows();
+  for (size_t first = 0; first < set->parts.size();) {
+    const int m = set->parts[first].mesh;
+    size_t end = first;
+    while (end < set->parts.size() && set->parts[end].mesh == m) ++end;
+    const Mesh& mesh = doc.meshes[m];
+    // A mesh built in memory may leave its weights empty: zeros, as the writer takes them.
+    size_t count = mesh.morph_weights.size();
+    for (size_t i = first; i < end; ++i) count = std::max(count, mesh.primitives[set->parts[i].primitive].morph_targets.size());
+    for (size_t t = 0; t < count; ++t) {
+      MorphTarget gathered;
+      bool normals = false;
+      for (size_t i = first; i < end; ++i) {
+        const std::vector<MorphTarget>& targets = mesh.primitives[set->parts[i].primitive].morph_targets;
+        normals |= t < targets.size() && targets[t].normals.rows() != 0;
+      }
+      gathered.positions = Points3d::Zero(total, 3);
+      if (normals) gathered.normals = Points3d::Zero(total, 3);
+      for (size_t i = first; i < end; ++i) {
+        const SkinnedMeshSet::Part& part = set->parts[i];
+        const std::vector<MorphTarget>& targets = mesh.primitives[part.primitive].morph_targets;
+        if (t >= targets.size()) continue;
+        if (targets[t].positions.rows() == part.num_vertices) {
+          gathered.positions.middleRows(part.first_vertex, part.num_vertices) = targets[t].positions;
+        }
+        if (normals && targets[t].normals.rows() == part.num_vertices) {
+          gathered.normals.middleRows(part.first_vertex, part.num_vertices) = targets[t].normals;
+        }
+      }
+      set->morph_targets.push_back(std::move(gathered));
+      set->morph_weights.push_back(t < mesh.morph_weights.size() ? mesh.morph_weights[t] : 0.0);
+    }
+    first = end;
+  }
+}
+
+}  // namespace
+
 Result<SkinnedMeshSet> GatherSkinnedMeshes(const GltfDocument& doc, int skin) {
   const int num_skins = static_cast<int>(doc.skins.size());
   if (skin < 0 || skin >= num_skins) {
@@ -188,7 +230,14 @@ Result<SkinnedMeshSet> GatherSkinnedMeshes(const GltfDocument& doc, int skin) {
     }
     for (uint32_t i : TriangleCorners(prim)) set.indices.push_back(static_cast<uint32_t>(part.first_vertex) + i);
   }
+  GatherMorphTargets(doc, &set);
   return set;
+}
+
+Points3d MorphedRest(const SkinnedMeshSet& set) {
+  Points3d out;
+  if (!ApplyMorphTargets(set.rest, set.morph_targets, set.morph_weights, MorphAttribute::kPositions, &out).ok()) return set.rest;
+  return out;
 }
 
 }  // namespace rigsolve

@@ -158,10 +158,35 @@ class AnimationChannel:
     def values(self) -> _Float64:
         """(K, 3) or (K, 4) float64 (rotations x, y, z, w); (3K, .) for cubicspline."""
 
+class MorphWeightChannel:
+    """Morph-target weights of one mesh node over time (glTF path "weights"), N weights per key (immutable)."""
+
+    def __init__(
+        self,
+        target: int,
+        times: npt.ArrayLike,
+        values: npt.ArrayLike,
+        interpolation: Literal["step", "linear", "cubicspline"] = "linear",
+    ) -> None:
+        """target: the mesh's node (Mesh.source_node); times (K,) seconds; values (K, N) ((3K, N) for cubicspline)."""
+    @property
+    def target(self) -> int: ...
+    @property
+    def num_weights(self) -> int: ...
+    @property
+    def interpolation(self) -> str: ...
+    @property
+    def times(self) -> _Float64: ...
+    @property
+    def values(self) -> _Float64:
+        """(K, N) float64 weights per key; (3K, N) for cubicspline."""
+
 class Animation:
     """A validated, immutable set of channels targeting joints by source index; times in seconds."""
 
-    def __init__(self, name: str, channels: Sequence[AnimationChannel]) -> None: ...
+    def __init__(
+        self, name: str, channels: Sequence[AnimationChannel], morph_channels: Sequence[MorphWeightChannel] = ...
+    ) -> None: ...
     @staticmethod
     def from_poses(skeleton: Skeleton, times: npt.ArrayLike, poses: Sequence[Pose], name: str = "animation") -> Animation:
         """A LINEAR animation with one key per pose at (N,) strictly increasing times (seconds)."""
@@ -169,6 +194,10 @@ class Animation:
     def name(self) -> str: ...
     @property
     def channels(self) -> list[AnimationChannel]: ...
+    @property
+    def morph_channels(self) -> list[MorphWeightChannel]: ...
+    def sample_morph_weights(self, node: int, t: float, defaults: npt.ArrayLike | None = None) -> _Float64 | None:
+        """(N,) morph weights of a mesh node at t seconds; a copy of defaults (or None) when no channel targets it."""
     @property
     def start_time(self) -> float: ...
     @property
@@ -207,6 +236,9 @@ def skin(
     normals: None = None,
     centers: npt.ArrayLike | None = None,
     blend: float | npt.ArrayLike = 0.5,
+    morph_positions: npt.ArrayLike | None = None,
+    morph_normals: npt.ArrayLike | None = None,
+    morph_weights: npt.ArrayLike | None = None,
     out_normals: None = None,
     **options: Unpack[_SkinOptions],
 ) -> _FloatArray:
@@ -223,6 +255,9 @@ def skin(
     normals: npt.ArrayLike,
     centers: npt.ArrayLike | None = None,
     blend: float | npt.ArrayLike = 0.5,
+    morph_positions: npt.ArrayLike | None = None,
+    morph_normals: npt.ArrayLike | None = None,
+    morph_weights: npt.ArrayLike | None = None,
     out_normals: _FloatArray | None = None,
     **options: Unpack[_SkinOptions],
 ) -> tuple[_FloatArray, _FloatArray]:
@@ -340,9 +375,13 @@ class Diagnostic:
     @property
     def message(self) -> str: ...
 
+def apply_morph_targets(base: npt.ArrayLike, displacements: npt.ArrayLike, weights: npt.ArrayLike) -> _FloatArray:
+    """base (V, 3) + sum_t weights[t] * displacements[t] ((T, V, 3)); the result has base's dtype."""
+
 class MeshPrimitive:
     """positions (V, 3) float64; normals (V, 3) float64 | None; faces (F, 3) int32 | None;
-    joint_indices (V, k) uint16 | None; joint_weights (V, k) float32 | None. Bind-time model space."""
+    joint_indices (V, k) uint16 | None; joint_weights (V, k) float32 | None. Bind-time model space.
+    morph_positions / morph_normals: (T, V, 3) float64 morph-target displacements | None."""
 
     def __init__(
         self,
@@ -352,7 +391,18 @@ class MeshPrimitive:
         joint_indices: npt.ArrayLike | None = None,
         joint_weights: npt.ArrayLike | None = None,
         influence_sets: int = 0,
+        *,
+        morph_positions: npt.ArrayLike | None = None,
+        morph_normals: npt.ArrayLike | None = None,
     ) -> None: ...
+    @property
+    def morph_positions(self) -> _Float64 | None: ...
+    @morph_positions.setter
+    def morph_positions(self, value: npt.ArrayLike | None) -> None: ...
+    @property
+    def morph_normals(self) -> _Float64 | None: ...
+    @morph_normals.setter
+    def morph_normals(self, value: npt.ArrayLike | None) -> None: ...
     @property
     def positions(self) -> _Float64: ...
     @positions.setter
@@ -383,7 +433,24 @@ class Mesh:
     name: str
     skin: int
     """Index into GltfDocument.skins, or -1 for a static mesh."""
-    def __init__(self, name: str = "", skin: int = -1, primitives: Iterable[MeshPrimitive] | None = None) -> None: ...
+    def __init__(
+        self,
+        name: str = "",
+        skin: int = -1,
+        primitives: Iterable[MeshPrimitive] | None = None,
+        *,
+        morph_weights: npt.ArrayLike | None = None,
+        morph_target_names: Sequence[str] = ...,
+    ) -> None: ...
+    @property
+    def morph_weights(self) -> _Float64 | None:
+        """(T,) default morph weights (node's, else mesh's, else zeros), or None without targets."""
+    @morph_weights.setter
+    def morph_weights(self, value: npt.ArrayLike | None) -> None: ...
+    morph_target_names: list[str]
+    @property
+    def source_node(self) -> int:
+        """The glTF node read from (the target of its weights channels), or -1."""
     @property
     def primitives(self) -> list[MeshPrimitive]: ...
     @primitives.setter
@@ -486,6 +553,12 @@ class SkinnedMeshSet:
         """{mesh, primitive, first_vertex, num_vertices, document_first_vertex} per primitive."""
     @property
     def document_vertices(self) -> int: ...
+    @property
+    def morph_positions(self) -> _Float64:
+        """(T, V, 3) every gathered mesh's morph targets, zero outside its rows."""
+    @property
+    def morph_weights(self) -> _Float64:
+        """(T,) their default weights."""
 
 def gather_skinned_meshes(document: GltfDocument, skin: int = 0) -> SkinnedMeshSet: ...
 
@@ -649,7 +722,7 @@ class IkRig:
     def evaluate(self, targets: Sequence[IkTarget], pose: Pose) -> IkReport: ...
 
 class _IkSolverOptions(TypedDict, total=False):
-    backend: Literal["projected_lm", "ceres"]
+    backend: Literal["builtin", "ceres"]
     start: Literal["pose", "rest", "mid-range"]
     max_iterations: int
     max_time_us: float
@@ -677,14 +750,18 @@ class _IkSolverOptions(TypedDict, total=False):
     stall_relative_decrease: float
 
 class IkSolver:
-    """Bounded Levenberg-Marquardt over every target at once; built for a rig and a target layout."""
+    """Bounded Levenberg-Marquardt over every target at once; built for a rig and a target layout.
+
+    backend: "builtin" (rigsolve's own solver, the default: no allocation per solve) or "ceres" (Ceres,
+    a reused ceres::Problem); "projected_lm", the old name of "builtin", raises ValueError.
+    """
 
     def __init__(
         self,
         rig: IkRig,
         targets: Sequence[IkTarget],
         *,
-        backend: Literal["projected_lm", "ceres"] = "projected_lm",
+        backend: Literal["builtin", "ceres"] = "builtin",
         start: Literal["pose", "rest", "mid-range"] = "pose",
         max_iterations: int = 100,
         max_time_us: float = 0.0,
@@ -909,6 +986,8 @@ class PoseFitter:
         confidence: npt.ArrayLike | None = None,
         rig: IkRig | None = None,
         progress: _Progress | None = None,
+        morph_positions: npt.ArrayLike | None = None,
+        morph_weights: npt.ArrayLike | None = None,
     ) -> None: ...
     @staticmethod
     def for_markers(

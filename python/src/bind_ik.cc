@@ -31,8 +31,10 @@ const OptionTable<IkSolverOptions>& SolverTable() {
   using O = IkSolverOptions;
   static const OptionTable<O> t =
       OptionTable<O>()
-          .AddEnum("backend", &O::backend, {{"projected_lm", IkBackend::kProjectedLm}, {"ceres", IkBackend::kCeres}},
-                   "the built-in projected Levenberg-Marquardt (no allocation per solve) or a reused ceres::Problem")
+          .AddEnum("backend", &O::backend,
+                   {{IkBackendName(IkBackend::kBuiltin), IkBackend::kBuiltin}, {IkBackendName(IkBackend::kCeres), IkBackend::kCeres}},
+                   "'builtin': rigsolve's projected Levenberg-Marquardt (no allocation per solve); 'ceres': Ceres, "
+                   "a reused ceres::Problem")
           .AddEnum("start", &O::start,
                    {{IkStartName(IkStart::kPose), IkStart::kPose},
                     {IkStartName(IkStart::kRest), IkStart::kRest},
@@ -249,10 +251,20 @@ struct PyIkSolver {
   std::mutex mutex;  // one Solve at a time (the GIL is released inside)
 };
 
+// Applies IkSolver keywords; the retired spelling backend="projected_lm" (before "builtin" named the
+// built-in solver) is a ValueError that names its replacement.
+void ApplySolverOptions(const py::kwargs& kw, IkSolverOptions* options, const char* what) {
+  if (kw.contains("backend") && py::isinstance<py::str>(kw["backend"]) && kw["backend"].cast<std::string>() == "projected_lm") {
+    throw py::value_error("backend: 'projected_lm' is now 'builtin' (rigsolve's own Levenberg-Marquardt, the default); "
+                          "'ceres' runs Ceres");
+  }
+  SolverTable().Apply(kw, options, what);
+}
+
 std::unique_ptr<PyIkSolver> MakeSolver(std::shared_ptr<PyIkRig> rig, const py::object& layout, const py::kwargs& kw) {
   if (!rig) throw py::type_error("rig: expected a rigsolve.IkRig, got None");
   IkSolverOptions options;
-  SolverTable().Apply(kw, &options, "IkSolver");
+  ApplySolverOptions(kw, &options, "IkSolver");
   const std::vector<IkTarget> targets = TargetsToCpp(rig->rig, layout);
   auto s = std::make_unique<PyIkSolver>();
   s->solver.emplace(ValueOrThrow(IkSolver::Create(rig->rig, targets, options)));
@@ -664,7 +676,9 @@ Attributes:
   // ---- IkSolver ----
   const std::string solver_doc = OptionsDoc(R"doc(
 Every target at once over the rig's free joints by bounded Levenberg-Marquardt (ik_solver.h). Built
-once for a rig and a target layout (types, effectors, aim up or not), reused every frame.
+once for a rig and a target layout (types, effectors, aim up or not), reused every frame. The solver
+that runs is `backend`: 'builtin' (rigsolve's own, the default: no allocation per solve) or 'ceres'
+(Ceres itself, through a ceres::Problem).
 
 IkSolver(rig, targets, **options). Keyword options (defaults from the C++ IkSolverOptions):
 )doc",
@@ -695,7 +709,7 @@ Raises:
           "set_options",
           [](PyIkSolver& s, const py::kwargs& kw) {
             IkSolverOptions o = s.solver->options();
-            SolverTable().Apply(kw, &o, "set_options");
+            ApplySolverOptions(kw, &o, "set_options");
             std::lock_guard<std::mutex> lock(s.mutex);
             ThrowIfError(s.solver->SetOptions(o));
           },

@@ -67,7 +67,68 @@ py::object CanonJointWeights(const py::object& obj) {
   return py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(a);
 }
 
+py::object CanonMorphDisplacements(const py::object& obj, const char* name) {
+  if (obj.is_none()) return py::none();
+  CArrayD a = Float64Array(obj, name, {-1, -1, 3}, "(T, V, 3)");
+  if (!std::all_of(a.data(), a.data() + a.size(), [](double x) { return std::isfinite(x); })) {
+    throw py::value_error(std::string(name) + ": holds NaN or Inf");
+  }
+  return a;
+}
+
+py::object CanonMorphWeights(const py::object& obj) {
+  if (obj.is_none()) return py::none();
+  CArrayD a = Float64Array(obj, "morph_weights", {-1}, "(T,)");
+  if (!std::all_of(a.data(), a.data() + a.size(), [](double x) { return std::isfinite(x); })) {
+    throw py::value_error("morph_weights: holds NaN or Inf");
+  }
+  return a;
+}
+
 namespace {
+
+// (T, V, 3) displacements from C++ targets (absent attributes as zeros), or None when no target has
+// the attribute.
+py::object MorphArrayFromCpp(const std::vector<MorphTarget>& targets, py::ssize_t v, MorphAttribute attribute) {
+  auto of = [&](const MorphTarget& t) -> const Points3d& {
+    return attribute == MorphAttribute::kPositions ? t.positions : t.normals;
+  };
+  if (std::none_of(targets.begin(), targets.end(), [&](const MorphTarget& t) { return of(t).rows() != 0; })) {
+    return py::none();
+  }
+  const py::ssize_t n = static_cast<py::ssize_t>(targets.size());
+  py::array_t<double> out({n, v, py::ssize_t{3}});
+  double* data = out.mutable_data();
+  std::fill(data, data + out.size(), 0.0);
+  for (py::ssize_t t = 0; t < n; ++t) {
+    const Points3d& d = of(targets[t]);
+    if (d.rows() == v) std::copy(d.data(), d.data() + d.size(), data + t * v * 3);
+  }
+  return out;
+}
+
+// Fills `targets` (T entries) with one attribute from a (T, V, 3) array; an all-zero slice is no
+// displacement (the writer treats the two alike).
+void MorphArrayToCpp(const py::object& obj, py::ssize_t v, MorphAttribute attribute, const std::string& where,
+                     std::vector<MorphTarget>* targets) {
+  if (obj.is_none()) return;
+  CArrayD a = obj.cast<CArrayD>();
+  const char* name = attribute == MorphAttribute::kPositions ? ".morph_positions" : ".morph_normals";
+  if (a.shape(1) != v) {
+    throw py::value_error(where + name + ": " + std::to_string(a.shape(1)) + " vertices per target for " + std::to_string(v) +
+                          " positions");
+  }
+  if (targets->empty()) targets->resize(static_cast<size_t>(a.shape(0)));
+  if (static_cast<py::ssize_t>(targets->size()) != a.shape(0)) {
+    throw py::value_error(where + ": morph_positions and morph_normals hold different numbers of targets");
+  }
+  for (py::ssize_t t = 0; t < a.shape(0); ++t) {
+    const double* d = a.data() + t * v * 3;
+    if (std::all_of(d, d + v * 3, [](double x) { return x == 0; })) continue;
+    Points3d& out = attribute == MorphAttribute::kPositions ? (*targets)[t].positions : (*targets)[t].normals;
+    out = Eigen::Map<const Points3d>(d, v, 3);
+  }
+}
 
 py::list NewList(const py::object& items) {
   if (items.is_none()) return py::list();
@@ -123,6 +184,10 @@ MeshPrimitive PrimitiveToCpp(const PyPrimitive& p, const std::string& where) {
     out.weights.joints.assign(ia.data(), ia.data() + ia.size());
     out.weights.weights.assign(wa.data(), wa.data() + wa.size());
   }
+  MorphArrayToCpp(CanonMorphDisplacements(p.morph_positions, "morph_positions"), v, MorphAttribute::kPositions, where,
+                  &out.morph_targets);
+  MorphArrayToCpp(CanonMorphDisplacements(p.morph_normals, "morph_normals"), v, MorphAttribute::kNormals, where,
+                  &out.morph_targets);
   out.influence_sets = p.influence_sets;
   out.source_primitive = p.source_primitive;
   return out;
@@ -144,6 +209,8 @@ PyPrimitive PrimitiveFromCpp(MeshPrimitive&& p) {
     out.joint_indices = py::none();
     out.joint_weights = py::none();
   }
+  out.morph_positions = MorphArrayFromCpp(p.morph_targets, v, MorphAttribute::kPositions);
+  out.morph_normals = MorphArrayFromCpp(p.morph_targets, v, MorphAttribute::kNormals);
   out.influence_sets = p.influence_sets;
   out.source_primitive = p.source_primitive;
   return out;
@@ -168,6 +235,9 @@ PyDocument DocumentFromCpp(GltfDocument&& doc) {
     pm.skin = m.skin;
     pm.source_node = m.source_node;
     pm.source_mesh = m.source_mesh;
+    const py::ssize_t targets = static_cast<py::ssize_t>(m.morph_weights.size());
+    if (targets > 0) pm.morph_weights = AdoptArray<double>(std::move(m.morph_weights), {targets});
+    pm.morph_target_names = std::move(m.morph_target_names);
     for (MeshPrimitive& p : m.primitives) pm.primitives.append(py::cast(PrimitiveFromCpp(std::move(p))));
     out.meshes.append(py::cast(std::move(pm)));
   }
@@ -206,9 +276,17 @@ GltfDocument DocumentToCpp(const PyDocument& doc) {
     cm.skin = m.skin;
     cm.source_node = m.source_node;
     cm.source_mesh = m.source_mesh;
+    py::object weights = CanonMorphWeights(m.morph_weights);
+    if (!weights.is_none()) {
+      CArrayD w = weights.cast<CArrayD>();
+      cm.morph_weights.assign(w.data(), w.data() + w.size());
+    }
+    cm.morph_target_names = m.morph_target_names;
     for (size_t p = 0; p < m.primitives.size(); ++p) {
       const std::string pw = where + ".primitives[" + std::to_string(p) + "]";
       cm.primitives.push_back(PrimitiveToCpp(CastItem<PyPrimitive>(m.primitives[p], pw, "MeshPrimitive"), pw));
+      // Targets a primitive holds no displacement for still count: as many as the mesh's weights.
+      if (cm.primitives.back().morph_targets.empty()) cm.primitives.back().morph_targets.resize(cm.morph_weights.size());
     }
     out.meshes.push_back(std::move(cm));
   }
@@ -351,7 +429,7 @@ ObjPrecision ParsePrecision(const std::string& p) {
 
 // One skin's primitives as one mesh (mesh_sequence.h), numpy arrays.
 struct PySkinnedMeshSet {
-  py::object rest, joint_indices, joint_weights, faces;
+  py::object rest, joint_indices, joint_weights, faces, morph_positions, morph_weights;
   py::list parts;
   int document_vertices = 0;
 };
@@ -381,9 +459,13 @@ Attributes:
         joint slots), or None for a static primitive.
     joint_weights: (V, k) float32 weights (unused slots 0), or None.
     influence_sets: how many JOINTS_n / WEIGHTS_n pairs the file held (k = 4 * influence_sets).
+    morph_positions: (T, V, 3) float64 morph-target POSITION displacements (glTF `targets`), or None;
+        a target without them holds zeros. Applied before skinning with the mesh's morph_weights.
+    morph_normals: (T, V, 3) float64 NORMAL displacements, or None.
 )doc")
       .def(py::init([](const py::object& positions, const py::object& normals, const py::object& faces,
-                       const py::object& ji, const py::object& jw, int influence_sets) {
+                       const py::object& ji, const py::object& jw, int influence_sets, const py::object& morph_positions,
+                       const py::object& morph_normals) {
              PyPrimitive p;
              p.positions = CanonPositions(positions);
              p.normals = CanonNormals(normals);
@@ -391,10 +473,21 @@ Attributes:
              p.joint_indices = CanonJointIndices(ji);
              p.joint_weights = CanonJointWeights(jw);
              p.influence_sets = influence_sets;
+             p.morph_positions = CanonMorphDisplacements(morph_positions, "morph_positions");
+             p.morph_normals = CanonMorphDisplacements(morph_normals, "morph_normals");
              return p;
            }),
            py::arg("positions"), py::arg("normals") = py::none(), py::arg("faces") = py::none(),
-           py::arg("joint_indices") = py::none(), py::arg("joint_weights") = py::none(), py::arg("influence_sets") = 0)
+           py::arg("joint_indices") = py::none(), py::arg("joint_weights") = py::none(), py::arg("influence_sets") = 0,
+           py::kw_only(), py::arg("morph_positions") = py::none(), py::arg("morph_normals") = py::none())
+      .def_property(
+          "morph_positions", [](const PyPrimitive& p) { return p.morph_positions; },
+          [](PyPrimitive& p, const py::object& v) { p.morph_positions = CanonMorphDisplacements(v, "morph_positions"); },
+          "(T, V, 3) float64 morph-target position displacements, or None.")
+      .def_property(
+          "morph_normals", [](const PyPrimitive& p) { return p.morph_normals; },
+          [](PyPrimitive& p, const py::object& v) { p.morph_normals = CanonMorphDisplacements(v, "morph_normals"); },
+          "(T, V, 3) float64 morph-target normal displacements, or None.")
       .def_property(
           "positions", [](const PyPrimitive& p) { return p.positions; },
           [](PyPrimitive& p, const py::object& v) { p.positions = CanonPositions(v); },
@@ -436,11 +529,28 @@ Attributes:
   py::class_<PyMesh>(m, "Mesh", R"doc(
 A mesh: primitives (a list of MeshPrimitive, edited in place) and the index of its skin in
 GltfDocument.skins (-1: a static mesh, already in model space).
+
+Morph targets: morph_weights, (T,) float64 default weights (the glTF node's `weights`, else the mesh's,
+else zeros) or None for a mesh without targets; an animation's weights channel for the mesh's node
+overrides them (Animation.sample_morph_weights). morph_target_names: the mesh's extras.targetNames
+(assign a new list to change them).
 )doc")
-      .def(py::init([](std::string name, int skin, const py::object& primitives) {
-             return PyMesh{std::move(name), skin, NewList(primitives)};
+      .def(py::init([](std::string name, int skin, const py::object& primitives, const py::object& morph_weights,
+                       std::vector<std::string> names) {
+             PyMesh m{std::move(name), skin, NewList(primitives)};
+             m.morph_weights = CanonMorphWeights(morph_weights);
+             m.morph_target_names = std::move(names);
+             return m;
            }),
-           py::arg("name") = "", py::arg("skin") = -1, py::arg("primitives") = py::none())
+           py::arg("name") = "", py::arg("skin") = -1, py::arg("primitives") = py::none(), py::kw_only(),
+           py::arg("morph_weights") = py::none(), py::arg("morph_target_names") = std::vector<std::string>{})
+      .def_property(
+          "morph_weights", [](const PyMesh& m) { return m.morph_weights; },
+          [](PyMesh& m, const py::object& v) { m.morph_weights = CanonMorphWeights(v); },
+          "(T,) float64 default morph weights, or None.")
+      .def_readwrite("morph_target_names", &PyMesh::morph_target_names, "list[str]: extras.targetNames.")
+      .def_property_readonly("source_node", [](const PyMesh& m) { return m.source_node; },
+                             "The glTF node the mesh was read from (the target of its weights channels), or -1.")
       .def_readwrite("name", &PyMesh::name)
       .def_readwrite("skin", &PyMesh::skin, "Index into GltfDocument.skins, or -1.")
       .def_property(
@@ -712,7 +822,13 @@ Attributes:
     faces: (F, 3) int32 corners into rest.
     parts: list of dicts {mesh, primitive, first_vertex, num_vertices, document_first_vertex}.
     document_vertices: rows of a `pose -o` frame (every mesh of the document).
+    morph_positions: (T, V, 3) float64: every morph target of every gathered mesh, displacing that
+        mesh's rows only; morph_weights: (T,) their default weights. The character as the file shows it
+        at rest is rest + sum_t w_t morph_positions[t] (rigsolve.apply_morph_targets); PoseFitter takes
+        them as morph_positions= / morph_weights=.
 )doc")
+      .def_readonly("morph_positions", &PySkinnedMeshSet::morph_positions)
+      .def_readonly("morph_weights", &PySkinnedMeshSet::morph_weights)
       .def_readonly("rest", &PySkinnedMeshSet::rest)
       .def_readonly("joint_indices", &PySkinnedMeshSet::joint_indices)
       .def_readonly("joint_weights", &PySkinnedMeshSet::joint_weights)
@@ -744,6 +860,14 @@ Attributes:
           out.parts.append(d);
         }
         out.document_vertices = set.document_vertices;
+        const py::ssize_t t = static_cast<py::ssize_t>(set.morph_targets.size());
+        py::array_t<double> morph({t, v, py::ssize_t{3}});
+        for (py::ssize_t i = 0; i < t; ++i) {
+          const Points3d& d = set.morph_targets[i].positions;
+          std::copy(d.data(), d.data() + d.size(), morph.mutable_data() + i * v * 3);
+        }
+        out.morph_positions = morph;
+        out.morph_weights = AdoptArray<double>(std::move(set.morph_weights), {t});
         return out;
       },
       py::arg("document"), py::arg("skin") = 0, R"doc(

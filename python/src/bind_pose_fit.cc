@@ -76,6 +76,8 @@ struct FitData {
   std::shared_ptr<Skeleton> skeleton;
   Points3d rest;
   SkinWeights weights;
+  std::vector<MorphTarget> morph_targets;  // the character's morph (position displacements only)
+  std::vector<double> morph_weights;
   std::shared_ptr<PyIkRig> rig;
   std::vector<Marker> markers;
   PythonCallback* active = nullptr;  // the fit in progress' callback (set with the GIL held)
@@ -128,6 +130,20 @@ std::unique_ptr<PyPoseFitter> MakeFitter(std::shared_ptr<Skeleton> skeleton, con
     return v;
   };
   py::object rig = take("rig"), confidence = take("confidence");
+  py::object morph_positions = take("morph_positions"), morph_weights = take("morph_weights");
+  if (morph_positions.is_none() != morph_weights.is_none()) {
+    throw py::value_error("morph_positions and morph_weights must be given together");
+  }
+  if (!morph_positions.is_none()) {
+    const py::ssize_t v = d->rest.rows();
+    CArrayD mp = Float64Array(morph_positions, "morph_positions", {-1, v, 3}, "(T, V, 3) with V from rest");
+    CArrayD mw = Float64Array(morph_weights, "morph_weights", {mp.shape(0)}, "(T,) with T from morph_positions");
+    d->morph_targets.resize(static_cast<size_t>(mp.shape(0)));
+    for (py::ssize_t t = 0; t < mp.shape(0); ++t) {
+      d->morph_targets[t].positions = Eigen::Map<const Points3d>(mp.data() + t * v * 3, v, 3);
+    }
+    d->morph_weights.assign(mw.data(), mw.data() + mw.size());
+  }
   f->progress = take("progress");
   FitTable().Apply(kw, &options, markers ? "PoseFitter.for_markers" : "PoseFitter");
   if (!rig.is_none()) {
@@ -143,7 +159,7 @@ std::unique_ptr<PyPoseFitter> MakeFitter(std::shared_ptr<Skeleton> skeleton, con
     throw py::type_error("progress: expected a callable or None");
   }
   options.progress = [d](const PoseFitProgress& p) { return d->active ? (*d->active)(p) : true; };
-  const FitCharacter character{d->skeleton.get(), &d->rest, &d->weights};
+  const FitCharacter character{d->skeleton.get(), &d->rest, &d->weights, d->morph_targets, d->morph_weights};
   if (markers) {
     size_t i = 0;
     for (py::handle h : *markers) {
@@ -237,6 +253,8 @@ void BindPoseFit(py::module_& m) {
     d["confidence"] = py::none();
     d["rig"] = py::none();
     d["progress"] = py::none();
+    d["morph_positions"] = py::none();
+    d["morph_weights"] = py::none();
     return d;
   });
 
@@ -389,7 +407,11 @@ status (the worst frame's; 'stopped' when the callback stopped the fit), message
                                   "    rig (IkRig; default None): joint models and limits (built on `skeleton`); None: "
                                   "every weighted joint a ball joint, their common ancestor translating\n"
                                   "    progress (callable; default None): progress(PoseFitProgress) after every "
-                                  "iteration; returning False stops the fit (status 'stopped')\n";
+                                  "iteration; returning False stops the fit (status 'stopped')\n"
+                                  "    morph_positions ((T, V, 3) array; default None), morph_weights ((T,) array): "
+                                  "morph targets over rest and their weights (SkinnedMeshSet.morph_positions / "
+                                  "morph_weights): the model skins rest + sum_t w_t morph_positions[t]; the weights are "
+                                  "given, not fitted\n";
   const std::string fitter_doc = R"doc(
 Skeleton poses from observed deformed meshes (PoseFitter(...)) or markers (PoseFitter.for_markers),
 through LBS or DQS, by Levenberg-Marquardt over the rig's parameters (pose_fit.h).

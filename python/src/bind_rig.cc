@@ -218,12 +218,49 @@ AnimationChannel MakeChannel(int target, const std::string& path, const py::obje
   return c;
 }
 
-std::shared_ptr<Animation> MakeAnimation(std::string name, std::vector<AnimationChannel> channels) {
+MorphWeightChannel MakeMorphChannel(int target, const py::object& times, const py::object& values,
+                                    const std::string& interpolation) {
+  MorphWeightChannel c;
+  c.target = target;
+  c.interpolation = ParseInterpolation(interpolation);
+  CArrayD t = Float64Array(times, "times", {-1}, "(K,)");
+  c.times.assign(t.data(), t.data() + t.size());
+  const py::ssize_t rows = t.shape(0) * (c.interpolation == Interpolation::kCubicSpline ? 3 : 1);
+  CArrayD v = Float64Array(values, "values", {rows, -1},
+                           c.interpolation == Interpolation::kCubicSpline ? "(3K, N)" : "(K, N)");
+  c.num_weights = static_cast<int>(v.shape(1));
+  c.values.assign(v.data(), v.data() + v.size());
+  return c;
+}
+
+std::shared_ptr<Animation> MakeAnimation(std::string name, std::vector<AnimationChannel> channels,
+                                         std::vector<MorphWeightChannel> morph_channels) {
   auto a = std::make_shared<Animation>();
   a->name = std::move(name);
   a->channels = std::move(channels);
+  a->morph_channels = std::move(morph_channels);
   ThrowIfError(a->Validate());
   return a;
+}
+
+// The morph weights of `node` at t: a new (N,) array, or `defaults` (copied; None stays None) when no
+// channel targets the node.
+py::object SampleMorph(const Animation& a, int node, double t, const py::object& defaults) {
+  if (!std::isfinite(t)) throw py::value_error("t: time " + std::to_string(t) + " is not finite");
+  const MorphWeightChannel* channel = nullptr;
+  for (const MorphWeightChannel& c : a.morph_channels) {
+    if (c.target == node) channel = &c;
+  }
+  if (channel == nullptr) {
+    if (defaults.is_none()) return py::none();
+    CArrayD d = Float64Array(defaults, "defaults", {-1}, "(N,)");
+    return py::array_t<double>(d.shape(0), d.data());
+  }
+  py::array_t<double> out(channel->num_weights);
+  std::vector<double> w(static_cast<size_t>(channel->num_weights), 0.0);
+  SampleMorphWeights(a, node, t, w);
+  std::copy(w.begin(), w.end(), out.mutable_data());
+  return out;
 }
 
 PyPose Sample(const Animation& a, const Skeleton& s, double t, const std::optional<PyPose>& base) {
@@ -539,6 +576,31 @@ Attributes:
                " keys)";
       });
 
+  py::class_<MorphWeightChannel>(m, "MorphWeightChannel", R"doc(
+Morph-target weights of one mesh node over time (glTF target path "weights"): N weights per key.
+
+    target: the mesh's node (glTF node index; Mesh.source_node).
+    times: (K,) key times, seconds.
+    values: (K, N) weights per key, or (3K, N) for 'cubicspline' (in-tangent, value, out-tangent).
+    interpolation: 'step', 'linear' or 'cubicspline'.
+)doc")
+      .def(py::init(&MakeMorphChannel), py::arg("target"), py::arg("times"), py::arg("values"),
+           py::arg("interpolation") = "linear", "A channel; key times and values are checked when it joins an Animation.")
+      .def_property_readonly("target", [](const MorphWeightChannel& c) { return c.target; })
+      .def_property_readonly("num_weights", [](const MorphWeightChannel& c) { return c.num_weights; })
+      .def_property_readonly("interpolation", [](const MorphWeightChannel& c) { return LowerInterpolation(c.interpolation); })
+      .def_property_readonly("times", [](const MorphWeightChannel& c) {
+        return py::array_t<double>(static_cast<py::ssize_t>(c.times.size()), c.times.data());
+      })
+      .def_property_readonly("values", [](const MorphWeightChannel& c) {
+        const py::ssize_t n = std::max(c.num_weights, 1);
+        return py::array_t<double>({static_cast<py::ssize_t>(c.values.size()) / n, n}, c.values.data());
+      })
+      .def("__repr__", [](const MorphWeightChannel& c) {
+        return "MorphWeightChannel(target=" + std::to_string(c.target) + ", " + std::to_string(c.num_weights) +
+               " weights, " + std::to_string(c.times.size()) + " keys, '" + LowerInterpolation(c.interpolation) + "')";
+      });
+
   py::class_<Animation, std::shared_ptr<Animation>>(m, "Animation", R"doc(
 A validated, immutable set of animation channels (glTF semantics), sampled into a Pose.
 
@@ -546,6 +608,7 @@ Channels target joints by source index, so one animation drives every skeleton b
 Outside its key range a channel holds its first or last value. Times in seconds.
 )doc")
       .def(py::init(&MakeAnimation), py::arg("name"), py::arg("channels"),
+           py::arg("morph_channels") = std::vector<MorphWeightChannel>{},
            "Validates the channels (ValueError: no keys, times not strictly increasing, a value count that\n"
            "does not match the interpolation, NaN/Inf).")
       .def_static(
@@ -565,6 +628,14 @@ Outside its key range a channel holds its first or last value. Times in seconds.
       .def_property_readonly("name", [](const Animation& a) { return a.name; })
       .def_property_readonly(
           "channels", [](const Animation& a) { return a.channels; }, "The channels (a new list of copies each time).")
+      .def_property_readonly(
+          "morph_channels", [](const Animation& a) { return a.morph_channels; },
+          "The morph-weight channels (a new list of copies each time).")
+      .def("sample_morph_weights", &SampleMorph, py::arg("node"), py::arg("t"), py::arg("defaults") = py::none(), R"doc(
+The morph weights of a mesh node at time t (seconds), interpolated as glTF says and held outside the
+key range: a new (N,) float64 array, or a copy of `defaults` (e.g. mesh.morph_weights; None stays None)
+when no channel targets the node.
+)doc")
       .def_property_readonly("start_time", &Animation::StartTime, "First key time over all channels, seconds.")
       .def_property_readonly("end_time", &Animation::EndTime, "Last key time over all channels, seconds.")
       .def("sample", &Sample, py::arg("skeleton"), py::arg("t"), py::arg("base") = py::none(), R"doc(

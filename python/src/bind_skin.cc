@@ -543,6 +543,31 @@ The GIL is released while the kernels run.
 
 std::string SkinDoc(const char* head) { return std::string(head) + kSkinArgsDoc; }
 
+// base + Σ_t weights[t] displacements[t] over (V, 3) `base` (float32 or float64: the result keeps its
+// dtype, accumulated in float64), as morph_targets.h applies glTF morph targets.
+py::array ApplyMorph(const py::object& base, const py::object& displacements, const py::object& weights,
+                     const char* base_name) {
+  py::array b = AsArray(base, base_name);
+  RequireReal(b, base_name);
+  CheckShape(b, base_name, {-1, 3}, "(V, 3)");
+  const py::ssize_t v = b.shape(0);
+  CArrayD d = Float64Array(displacements, "morph_displacements", {-1, v, 3}, "(T, V, 3)");
+  const py::ssize_t t = d.shape(0);
+  CArrayD w = Float64Array(weights, "morph_weights", {t}, "(T,) with T from the displacements");
+  CArrayD base64 = Float64Array(b, base_name, {v, 3}, "(V, 3)");
+  Points3d out = Eigen::Map<const Points3d>(base64.data(), v, 3);
+  for (py::ssize_t i = 0; i < t; ++i) {
+    const double wi = w.data()[i];
+    if (!std::isfinite(wi)) throw py::value_error("morph_weights: weight " + std::to_string(i) + " is not finite");
+    if (wi != 0) out += wi * Eigen::Map<const Points3d>(d.data() + i * v * 3, v, 3);
+  }
+  if (!out.allFinite()) throw py::value_error("morph targets: the morphed " + std::string(base_name) + " hold NaN or Inf");
+  py::array_t<double> result({v, py::ssize_t{3}});
+  std::copy(out.data(), out.data() + out.size(), result.mutable_data());
+  if (IsDtype<float>(b)) return py::array_t<float, py::array::forcecast>::ensure(result);
+  return result;
+}
+
 }  // namespace
 
 void BindSkin(py::module_& m) {
@@ -552,19 +577,51 @@ Skins a mesh with any method: 'lbs', 'dqs', 'cor' (needs centers) or 'blend' (us
 
     centers: 'cor' only: (V, 3) centres of rotation (rotation_centers()), bind-time model space.
     blend: 'blend' only: a number or (V,) factors in [0, 1]: (1 - b) LBS + b DQS (default 0.5).
+    morph_positions, morph_normals, morph_weights: glTF morph targets applied to positions and normals
+        before skinning ((T, V, 3) displacements, (T,) weights; see apply_morph_targets). The morphed
+        copies are made per call, so positions are not read in place.
 )doc");
   m.def(
       "skin",
       [](const std::string& method, const py::object& skinning, const py::object& positions, const py::object& ji,
          const py::object& jw, const py::object& normals, const py::object& centers, const py::object& blend,
-         const py::object& out, const py::object& out_normals, int threads, bool check_finite, bool reference) {
-        return Skin(ParseMethod(method), skinning, positions, ji, jw, normals, centers, blend, out, out_normals,
-                    threads, check_finite, reference);
+         const py::object& out, const py::object& out_normals, int threads, bool check_finite, bool reference,
+         const py::object& morph_positions, const py::object& morph_normals, const py::object& morph_weights) {
+        if (morph_weights.is_none()) {
+          if (!morph_positions.is_none() || !morph_normals.is_none()) {
+            throw py::value_error("morph_positions / morph_normals need morph_weights");
+          }
+          return Skin(ParseMethod(method), skinning, positions, ji, jw, normals, centers, blend, out, out_normals,
+                      threads, check_finite, reference);
+        }
+        // Morph targets apply before skinning (glTF); the morphed copies are skinned as given.
+        const py::object p = morph_positions.is_none() ? positions : py::object(ApplyMorph(positions, morph_positions, morph_weights, "positions"));
+        const py::object n = normals.is_none() || morph_normals.is_none() ? normals
+                                                                         : py::object(ApplyMorph(normals, morph_normals, morph_weights, "normals"));
+        return Skin(ParseMethod(method), skinning, p, ji, jw, n, centers, blend, out, out_normals, threads,
+                    check_finite, reference);
       },
       py::arg("method"), py::arg("skinning"), py::arg("positions"), py::arg("joint_indices"), py::arg("joint_weights"),
       py::kw_only(), py::arg("normals") = py::none(), py::arg("centers") = py::none(), py::arg("blend") = 0.5,
       py::arg("out") = py::none(), py::arg("out_normals") = py::none(), py::arg("threads") = 0,
-      py::arg("check_finite") = true, py::arg("reference") = false, skin_doc.c_str());
+      py::arg("check_finite") = true, py::arg("reference") = false, py::arg("morph_positions") = py::none(),
+      py::arg("morph_normals") = py::none(), py::arg("morph_weights") = py::none(), skin_doc.c_str());
+  m.def(
+      "apply_morph_targets",
+      [](const py::object& base, const py::object& displacements, const py::object& weights) {
+        return ApplyMorph(base, displacements, weights, "base");
+      },
+      py::arg("base"), py::arg("displacements"), py::arg("weights"), R"doc(
+glTF morph targets: base + sum_t weights[t] * displacements[t].
+
+Args:
+    base: (V, 3) positions or normals (float32 or float64; the result has the same dtype).
+    displacements: (T, V, 3) (MeshPrimitive.morph_positions / morph_normals).
+    weights: (T,) weights (Mesh.morph_weights, or Animation.sample_morph_weights); not clamped.
+
+Returns:
+    A new (V, 3) array (normals are not renormalised: skinning does that).
+)doc");
 
   static const std::string lbs_doc = SkinDoc(R"doc(
 Linear blend skinning: v' = sum_i w_i M_{j_i} v (normals through the blended matrix's cofactor).

@@ -14,7 +14,7 @@
 //
 // Values are checked for type here (an int field refuses 1.5, a bool field refuses 1); ranges are the
 // C++ Validate()'s business, whose message reaches Python as a ValueError. Enum fields map strings to
-// values ("projected_lm" -> IkBackend::kProjectedLm); an unknown string is a ValueError listing the choices.
+// values ("builtin" -> IkBackend::kBuiltin); an unknown string is a ValueError listing the choices.
 // Fields that need more than a cast (a rig object, a callback, an array) stay outside the table: the
 // binding takes them as named keyword arguments and passes the rest of **kwargs to Apply.
 #pragma once

@@ -38,8 +38,11 @@ std::vector<Transform<double>> TrsToCpp(const py::object& translations, const py
 // One glTF mesh primitive. Arrays are canonical (C-contiguous, fixed dtypes) once assigned:
 // positions (V, 3) float64, normals (V, 3) float64 or None, faces (F, 3) int32 or None (non-indexed),
 // joint_indices (V, k) uint16 and joint_weights (V, k) float32, or both None for a static primitive.
+// Morph targets: morph_positions / morph_normals (T, V, 3) float64 displacements or None (a target
+// without the attribute holds zeros).
 struct PyPrimitive {
   py::object positions, normals, faces, joint_indices, joint_weights;
+  py::object morph_positions = py::none(), morph_normals = py::none();
   int influence_sets = 0;
   int source_primitive = -1;  // which primitive of the file's glTF mesh (MeshPrimitive::source_primitive)
 };
@@ -48,6 +51,8 @@ struct PyMesh {
   std::string name;
   int skin = -1;
   py::list primitives;
+  py::object morph_weights = py::none();     // (T,) float64 default morph weights, or None (no targets)
+  std::vector<std::string> morph_target_names = {};
   int source_node = -1, source_mesh = -1;  // Mesh::source_node / source_mesh
 };
 
@@ -74,6 +79,8 @@ py::object CanonNormals(const py::object& obj);
 py::object CanonFaces(const py::object& obj);
 py::object CanonJointIndices(const py::object& obj);
 py::object CanonJointWeights(const py::object& obj);
+py::object CanonMorphDisplacements(const py::object& obj, const char* name);  // (T, V, 3) float64 or None
+py::object CanonMorphWeights(const py::object& obj);                          // (T,) float64 or None
 
 // An IkRig together with the skeleton it points into (ik_rig.h keeps a raw pointer): held by
 // std::shared_ptr, shared by the IK solvers and pose fitters built on it, so the skeleton lives as long.

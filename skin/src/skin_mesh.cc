@@ -45,6 +45,23 @@ Status SkinMesh(const SkinMeshInput& in, Points3d* positions, Points3d* normals)
       if (!(b >= 0 && b <= 1)) return InvalidArgument("skin mesh: blend factor " + std::to_string(b) + " is outside [0, 1]");
     }
   }
+  // Morphed copies only when a weight moves something.
+  Points3d morphed, morphed_normals;
+  const Points3d* rest = in.rest;
+  const Points3d* rest_normals = in.rest_normals;
+  if (!in.morph_targets.empty() || !in.morph_weights.empty()) {
+    RIGSOLVE_RETURN_IF_ERROR(ValidateMorphTargets(nv, in.morph_targets, in.morph_weights));
+    if (AnyMorphWeight(in.morph_weights)) {
+      RIGSOLVE_RETURN_IF_ERROR(
+          ApplyMorphTargets(*in.rest, in.morph_targets, in.morph_weights, MorphAttribute::kPositions, &morphed));
+      rest = &morphed;
+      if (with_normals) {
+        RIGSOLVE_RETURN_IF_ERROR(ApplyMorphTargets(*in.rest_normals, in.morph_targets, in.morph_weights,
+                                                   MorphAttribute::kNormals, &morphed_normals));
+        rest_normals = &morphed_normals;
+      }
+    }
+  }
   std::vector<JointRigidStretch<double>> split;
   if (in.method != SkinningMethod::kLbs) {
     split.reserve(in.skinning.size());
@@ -70,8 +87,8 @@ Status SkinMesh(const SkinMeshInput& in, Points3d* positions, Points3d* normals)
         break;
       }
     }
-    positions->row(v) = ApplyPoint(m, Eigen::Vector3d(in.rest->row(v).transpose())).transpose();
-    if (with_normals) normals->row(v) = ApplyNormal(m, Eigen::Vector3d(in.rest_normals->row(v).transpose())).transpose();
+    positions->row(v) = ApplyPoint(m, Eigen::Vector3d(rest->row(v).transpose())).transpose();
+    if (with_normals) normals->row(v) = ApplyNormal(m, Eigen::Vector3d(rest_normals->row(v).transpose())).transpose();
   }
   return Status::Ok();
 }

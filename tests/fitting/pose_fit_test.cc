@@ -7,6 +7,7 @@
 #include <random>
 #include <thread>
 
+#include "common/pose_fit_checks.h"
 #include "common/tree_character.h"
 #include "pose_fit_problem.h"
 #include "rigsolve/fitting/pose_fit.h"
@@ -20,33 +21,11 @@ namespace {
 using testing::MakeTreeCharacter;
 using testing::TreeCharacter;
 
-// A random pose: every joint turned by up to `angle` radians, the root moved.
-Pose RandomPose(const Skeleton& s, std::mt19937& rng, double angle) {
-  Pose p = RestPose(s);
-  std::uniform_real_distribution<double> u(-1, 1);
-  for (int j = 0; j < s.num_joints(); ++j) {
-    const Eigen::Vector3d aa = testing::RandomVector(rng).normalized() * (angle * std::abs(u(rng)));
-    p.local[j].rotation = s.rest_local(j).rotation * AngleAxisToQuaternion(aa);
-  }
-  p.local[0].translation += 0.3 * testing::RandomVector(rng);
-  return p;
-}
+using testing::MaxJointError;
+using testing::RandomPose;
+using testing::RotationAngle;
 
 constexpr auto Skin = testing::SkinPosed;
-
-double RotationAngle(const Eigen::Quaterniond& a, const Eigen::Quaterniond& b) {
-  const double d = std::min(1.0, std::abs(a.normalized().dot(b.normalized())));
-  return 2 * std::acos(d);
-}
-
-double MaxJointError(const PoseFitter& fitter, const Pose& truth, const Pose& fit) {
-  double m = 0;
-  for (int j = 0; j < truth.num_joints(); ++j) {
-    if (fitter.rig().joint(j).type == JointType::kLocked) continue;
-    m = std::max(m, RotationAngle(truth.local[j].rotation, fit.local[j].rotation));
-  }
-  return m;
-}
 
 struct Method {
   SkinningMethod method;

@@ -551,7 +551,7 @@ TEST(CcdConvergence, ZeroWeightTargetsAreIgnored) {
   EXPECT_GT(r.position_errors[1], 1);  // reported, not counted
 }
 
-// The chains the Ceres solver's tests and the bench use (tests/ik/ik_chains.h), same protocol: the
+// The chains IkSolver's tests and the bench use (tests/ik/ik_chains.h), same protocol: the
 // CCD and FABRIK figures the bench compares against.
 struct SharedChainCase {
   std::unique_ptr<testing::IkChain> (*make)();

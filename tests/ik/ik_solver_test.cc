@@ -284,6 +284,45 @@ TEST(IkSolverResult, SolveAllocatesNothing) {
   EXPECT_GT(testing::ThreadNewCalls(), news);
 }
 
+// A pose target for the chain's tip at a random configuration within the limits (reachable).
+std::vector<IkTarget> ReachableTipPose(const testing::IkChain& chain, uint32_t seed) {
+  std::mt19937 rng(seed);
+  const Pose goal = testing::PoseOf(*chain.rig, testing::RandomParamsWithinLimits(*chain.rig, rng));
+  return testing::TipTargets(chain, goal, testing::ProtocolTargets::kPose);
+}
+
+// The backend named is the one that runs, also after SetOptions changes it: Ceres allocates inside
+// ceres::Solve on every call, the built-in solver never does.
+TEST(IkSolverResult, SetOptionsSwitchesTheBackendThatRuns) {
+  auto arm = testing::MakeHumanArm();
+  const std::vector<IkTarget> targets = ReachableTipPose(*arm, 3);
+  IkSolverOptions o;
+  o.backend = IkBackend::kCeres;  // created on Ceres, then switched back and forth
+  o.start = IkStart::kMidRange;
+  Result<IkSolver> solver = IkSolver::Create(*arm->rig, targets, o);
+  ASSERT_TRUE(solver.ok()) << solver.status().message();
+  IkReport report;
+  const Pose rest = RestPose(arm->rig->skeleton());
+  Pose pose = rest;
+  solver->Solve(targets, &pose, &report);  // warm up the report
+  for (IkBackend backend : {IkBackend::kBuiltin, IkBackend::kCeres, IkBackend::kBuiltin}) {
+    o.backend = backend;
+    ASSERT_TRUE(solver->SetOptions(o).ok());
+    pose = rest;
+    const int64_t news = testing::ThreadNewCalls();
+    solver->Solve(targets, &pose, &report);
+    const int64_t allocations = testing::ThreadNewCalls() - news;
+    EXPECT_EQ(report.status, IkStatus::kConverged) << IkBackendName(backend) << ": " << report.message;
+    if (backend == IkBackend::kCeres) {
+      EXPECT_GT(allocations, 0) << "ceres::Solve did not run";
+    } else {
+      EXPECT_EQ(allocations, 0) << "the built-in solver allocates: Ceres ran instead";
+    }
+  }
+  EXPECT_STREQ(IkBackendName(IkBackend::kBuiltin), "builtin");
+  EXPECT_STREQ(IkBackendName(IkBackend::kCeres), "ceres");
+}
+
 TEST(IkSolverResult, UnreachableTargetPointsTheLimbAtIt) {
   auto tail = testing::MakeTail();
   const IkRig& rig = *tail->rig;
@@ -312,9 +351,7 @@ TEST(IkSolverResult, UnreachableTargetPointsTheLimbAtIt) {
 TEST(IkSolverResult, BudgetsAreHard) {
   auto arm = testing::MakePandaArm();
   const IkRig& rig = *arm->rig;
-  std::mt19937 rng(3);
-  const Pose goal = testing::PoseOf(rig, testing::RandomParamsWithinLimits(rig, rng));
-  const std::vector<IkTarget> t = testing::TipTargets(*arm, goal, testing::ProtocolTargets::kPose);
+  const std::vector<IkTarget> t = ReachableTipPose(*arm, 3);
   IkSolverOptions o;
   o.start = IkStart::kMidRange;
   o.max_iterations = 2;
@@ -483,7 +520,7 @@ TEST(IkSolverOptions, ValidateRejectsIgnoredTrackingOptions) {
   std::string error;
   EXPECT_FALSE(c.IsValid(&error));
   EXPECT_NE(error.find("built-in solver only"), std::string::npos) << error;
-  c.backend = IkBackend::kProjectedLm;
+  c.backend = IkBackend::kBuiltin;
   EXPECT_TRUE(c.IsValid(&error)) << error;
 }
 

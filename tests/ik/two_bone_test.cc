@@ -491,10 +491,10 @@ TEST(TwoBoneValidity, PoseFormRejectsBadIndicesAndLeavesThePoseUntouched) {
   EXPECT_FALSE(ApplyTwoBoneIk(l.skeleton, l.start, l.mid, l.end, job, &short_pose).ok());
 }
 
-// The analytic answer is the Ceres solver's: a ball hip and a hinge knee (bending one way, by its
+// The analytic answer is IkSolver's (its default, builtin backend): a ball hip and a hinge knee (bending one way, by its
 // limits), a position target and a pole target (IkTarget::Pole's point = start + pole_vector) fix the
 // limb exactly, and both solvers land on the same pose.
-TEST(TwoBoneResult, AgreesWithTheCeresSolver) {
+TEST(TwoBoneResult, AgreesWithIkSolver) {
   RawSkeleton raw;
   for (int i = 0; i < 3; ++i) {
     RawJoint j;
@@ -558,13 +558,13 @@ TEST(TwoBoneResult, AgreesWithTheCeresSolver) {
     // ...and the knee on the same side of the start→target line: the pole's, as ik_target.h documents.
     same_side += (ma[1].translation() - mn[1].translation()).norm() < 1e-5;
   }
-  std::printf("[ rates    ] two-bone vs Ceres solver: %d/%d converged numerically, %d same limb plane, knee and end, "
+  std::printf("[ rates    ] two-bone vs IkSolver: %d/%d converged numerically, %d same limb plane, knee and end, "
               "%d same knee side\n",
               solved, kCases, same_limb, same_side);
   EXPECT_GE(solved, 0.95 * kCases);
   EXPECT_EQ(same_limb, solved);
   EXPECT_EQ(same_side, solved)
-      << "the Ceres solver puts the knee on the side opposite the pole: EvaluateTargets' kPole measure "
+      << "IkSolver puts the knee on the side opposite the pole: EvaluateTargets' kPole measure "
          "(ik_evaluate.cc: limb = (b - a) x (p - a) against wanted = (p - a) x (pole - a)) is zero there, against "
          "ik_target.h's 'on the pole's side'";
 }

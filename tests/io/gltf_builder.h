@@ -5,6 +5,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <cstdint>
 #include <cstring>
 #include <string>
@@ -118,6 +119,67 @@ inline GltfBuilder SkinnedTriangle() {
   nlohmann::json channel = {{"sampler", 0}, {"target", {{"node", 2}, {"path", "rotation"}}}};
   b.j["animations"] = nlohmann::json::array(
       {{{"name", "bend"}, {"samplers", nlohmann::json::array({sampler})}, {"channels", nlohmann::json::array({channel})}}});
+  return b;
+}
+
+// SkinnedTriangle() with morph targets, valid as the Khronos validator sees it (POSITION min / max):
+// NORMAL (0, 0, 1) on every vertex; two targets, each with POSITION and NORMAL displacements (values
+// exact in float); mesh weights (0.25, 0.5), node weights (0.75, 0.125) that override them, and
+// extras.targetNames ("smile", "frown"). Animation 0 ("bend") gets a LINEAR weights channel on the mesh
+// node (keys 0 and 1 s: (0, 0) -> (1, 0.5)); animation 1 ("blink") a CUBICSPLINE one (keys 0 and 2 s;
+// in-tangent, value, out-tangent per key: (0, 0) (0, 1) (1, -0.5), then (0.5, 0) (1, 0) (0, 0)).
+// Accessors added after SkinnedTriangle's 0-6: 7 NORMAL, 8 / 9 target 0 POSITION / NORMAL, 10 / 11
+// target 1 POSITION / NORMAL, 12 LINEAR weight values, 13 blink key times, 14 CUBICSPLINE weight values.
+struct MorphFixture {
+  static constexpr int kMeshNode = 3;
+  // Accessor indices.
+  static constexpr int kTarget0Position = 8, kTarget0Normal = 9, kTarget1Position = 10, kTarget1Normal = 11;
+  static constexpr int kLinearValues = 12, kBlinkTimes = 13, kCubicValues = 14;
+  static inline const std::vector<float> kDp0 = {0.5f, 0, 0, 0, 0.25f, 0, 0, 0, -0.5f};
+  static inline const std::vector<float> kDn0 = {0.125f, 0, 0, 0, 0.125f, 0, 0, 0, 0};
+  static inline const std::vector<float> kDp1 = {0, 0, 0.125f, 0.25f, 0.25f, 0, -1, 0, 0};
+  static inline const std::vector<float> kDn1 = {0, -0.25f, 0, 0, 0, 0, 0.375f, 0, 0};
+  static inline const std::vector<float> kLinearWeights = {0, 0, 1, 0.5f};
+  static inline const std::vector<float> kCubicWeights = {0, 0, 0, 1, 1, -0.5f, 0.5f, 0, 1, 0, 0, 0};
+};
+
+inline GltfBuilder MorphTriangle() {
+  GltfBuilder b = SkinnedTriangle();
+  auto min_max = [&](int accessor, const std::vector<float>& v) {
+    std::vector<float> lo(v.begin(), v.begin() + 3), hi = lo;
+    for (size_t i = 0; i < v.size(); ++i) {
+      lo[i % 3] = std::min(lo[i % 3], v[i]);
+      hi[i % 3] = std::max(hi[i % 3], v[i]);
+    }
+    b.j["accessors"][accessor]["min"] = lo;
+    b.j["accessors"][accessor]["max"] = hi;
+  };
+  min_max(0, {0, 0, 1, 1, 0, 1, 0, 2, 1});
+  auto& primitive = b.j["meshes"][0]["primitives"][0];
+  primitive["attributes"]["NORMAL"] = b.AddFloats({0, 0, 1, 0, 0, 1, 0, 0, 1}, "VEC3", 3);
+  const int p0 = b.AddFloats(MorphFixture::kDp0, "VEC3", 3);
+  min_max(p0, MorphFixture::kDp0);
+  const int n0 = b.AddFloats(MorphFixture::kDn0, "VEC3", 3);
+  const int p1 = b.AddFloats(MorphFixture::kDp1, "VEC3", 3);
+  min_max(p1, MorphFixture::kDp1);
+  const int n1 = b.AddFloats(MorphFixture::kDn1, "VEC3", 3);
+  primitive["targets"] = nlohmann::json::array({{{"POSITION", p0}, {"NORMAL", n0}}, {{"POSITION", p1}, {"NORMAL", n1}}});
+  b.j["meshes"][0]["weights"] = {0.25, 0.5};
+  b.j["meshes"][0]["extras"] = {{"targetNames", {"smile", "frown"}}};
+  b.j["nodes"][MorphFixture::kMeshNode]["weights"] = {0.75, 0.125};
+  // "bend": its rotation channel's key times (accessor 5) drive the weights too.
+  const int linear = b.AddFloats(MorphFixture::kLinearWeights, "SCALAR", 4);
+  b.j["animations"][0]["samplers"].push_back({{"input", 5}, {"output", linear}, {"interpolation", "LINEAR"}});
+  b.j["animations"][0]["channels"].push_back(
+      {{"sampler", 1}, {"target", {{"node", MorphFixture::kMeshNode}, {"path", "weights"}}}});
+  const int times = b.AddFloats({0, 2}, "SCALAR", 2);
+  b.j["accessors"][times]["min"] = {0};
+  b.j["accessors"][times]["max"] = {2};
+  const int cubic = b.AddFloats(MorphFixture::kCubicWeights, "SCALAR", 12);
+  nlohmann::json sampler = {{"input", times}, {"output", cubic}, {"interpolation", "CUBICSPLINE"}};
+  nlohmann::json channel = {{"sampler", 0}, {"target", {{"node", MorphFixture::kMeshNode}, {"path", "weights"}}}};
+  b.j["animations"].push_back({{"name", "blink"}, {"samplers", nlohmann::json::array({sampler})},
+                               {"channels", nlohmann::json::array({channel})}});
   return b;
 }
 

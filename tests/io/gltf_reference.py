@@ -18,17 +18,23 @@ nodes in glTF node index order that have both `mesh` and `skin`; within each,
 mesh primitives in order; within each primitive, vertices in accessor order.
 
 Semantics:
-  * world = sum_i w_i * jointWorld_i * IBM_i * v; the skinned mesh node's own
-    transform is ignored, as the spec requires.
+  * world = sum_i w_i * jointWorld_i * IBM_i * v, v the morphed position; the
+    skinned mesh node's own transform is ignored, as the spec requires.
   * All JOINTS_n / WEIGHTS_n sets are used. Per vertex, weights that sum to
     something other than 1 (but > 0) are renormalised (rigsolve's documented
     behaviour; RiggedFigure has such vertices). A vertex whose weights sum to
     0 is undefined by the spec; it evaluates to the origin and a warning is
     printed on stderr.
+  * Morph targets (spec: Meshes, Morph Targets) are applied before skinning:
+    v = POSITION + sum_i w_i * targets[i].POSITION (a target without POSITION
+    displaces nothing). Normals are not evaluated, so NORMAL displacements are
+    not used. The weights are the node's `weights`, else the mesh's, else
+    zeros; an animated "weights" channel on the node replaces them at time t
+    (its output holds one weight per target for each key; CUBICSPLINE stores
+    in-tangents, values, out-tangents, one weight per target each).
   * time=None, or an animation index the file does not have, gives the rest
-    pose (node TRS / matrix as stored).
+    pose (node TRS / matrix as stored, default morph weights).
   * Outside the key range a sampler holds its first / last value.
-  * Morph targets are not applied (a warning is printed if present).
 """
 
 import argparse
@@ -321,14 +327,27 @@ def sample(times, values, interpolation, path, t):
     return out
 
 
+def _animation(g, time, animation):
+    """The animation to apply at `time`, or None for the rest pose."""
+    anims = g.get("animations")
+    if time is None or not (0 <= animation < len(anims)):
+        return None
+    return anims[animation]
+
+
+def _sampler_arrays(g, sampler):
+    times = read_accessor(g, sampler["input"])[:, 0].astype(np.float64)
+    values = read_accessor(g, sampler["output"]).astype(np.float64)
+    return times, values
+
+
 def animated_trs(g, time, animation):
     """Per-node (t, r, s) after applying the animation at `time`."""
     nodes = g.get("nodes")
     trs = [list(node_rest_trs(n)) for n in nodes]
-    anims = g.get("animations")
-    if time is None or not (0 <= animation < len(anims)):
+    anim = _animation(g, time, animation)
+    if anim is None:
         return trs
-    anim = anims[animation]
     slot = {"translation": 0, "rotation": 1, "scale": 2}
     for ch in anim.get("channels", []):
         target = ch.get("target", {})
@@ -340,11 +359,55 @@ def animated_trs(g, time, animation):
         if "matrix" in nodes[target["node"]]:
             continue
         s = anim["samplers"][ch["sampler"]]
-        times = read_accessor(g, s["input"])[:, 0].astype(np.float64)
-        values = read_accessor(g, s["output"]).astype(np.float64)
+        times, values = _sampler_arrays(g, s)
         trs[target["node"]][slot[path]] = sample(
             times, values, s.get("interpolation", "LINEAR"), path, float(time))
     return trs
+
+
+def target_count(g, mesh_index):
+    """Number of morph targets of a mesh (every primitive has the same)."""
+    prims = g.get("meshes")[mesh_index]["primitives"]
+    return max((len(p.get("targets", [])) for p in prims), default=0)
+
+
+def morph_weights(g, time, animation):
+    """Per node, the (n_targets,) morph weights at `time`; None for a node
+    without a mesh or whose mesh has no targets."""
+    nodes = g.get("nodes")
+    meshes = g.get("meshes")
+    out = [None] * len(nodes)
+    for i, node in enumerate(nodes):
+        if "mesh" not in node:
+            continue
+        n = target_count(g, node["mesh"])
+        if n == 0:
+            continue
+        default = node.get("weights", meshes[node["mesh"]].get("weights"))
+        w = np.zeros(n)
+        if default is not None:
+            m = min(n, len(default))  # a valid file has exactly n
+            w[:m] = np.asarray(default[:m], dtype=np.float64)
+        out[i] = w
+    anim = _animation(g, time, animation)
+    if anim is None:
+        return out
+    for ch in anim.get("channels", []):
+        target = ch.get("target", {})
+        if target.get("path") != "weights" or "node" not in target:
+            continue
+        ni = target["node"]
+        if out[ni] is None:
+            continue  # no targets to weight
+        n = len(out[ni])
+        s = anim["samplers"][ch["sampler"]]
+        times, values = _sampler_arrays(g, s)
+        # The output is scalar, n weights per key (3n for CUBICSPLINE):
+        # one row per key (per in-tangent / value / out-tangent) of n weights.
+        values = values.reshape(-1, n)
+        out[ni] = sample(times, values, s.get("interpolation", "LINEAR"),
+                         "weights", float(time))
+    return out
 
 
 # --------------------------------------------------------------------------
@@ -385,15 +448,28 @@ def _warn(msg):
     print("gltf_reference: warning: " + msg, file=sys.stderr)
 
 
-def skin_primitive(g, prim, joint_mats):
-    """Skinned world positions of one primitive, (N, 3)."""
+def morphed_positions(g, prim, weights=None):
+    """POSITION plus the weighted POSITION displacements of the targets, (N, 3).
+
+    weights: (n_targets,) or None (no morphing)."""
+    pos = read_accessor(g, prim["attributes"]["POSITION"]).astype(np.float64)
+    if weights is None:
+        return pos
+    pos = pos.copy()
+    for w, target in zip(weights, prim.get("targets", [])):
+        if w != 0 and "POSITION" in target:
+            pos += w * read_accessor(g, target["POSITION"]).astype(np.float64)
+    return pos
+
+
+def skin_primitive(g, prim, joint_mats, morph=None):
+    """Skinned world positions of one primitive, (N, 3); morph: the morph
+    weights (n_targets,) or None."""
     attrs = prim["attributes"]
     if "POSITION" not in attrs:
         return np.zeros((0, 3))
-    pos = read_accessor(g, attrs["POSITION"]).astype(np.float64)
+    pos = morphed_positions(g, prim, morph)
     n = len(pos)
-    if prim.get("targets"):
-        _warn("morph targets are not applied")
     # Gather every JOINTS_n/WEIGHTS_n set into (N, 4*sets) arrays.
     joints, weights = [], []
     s = 0
@@ -431,6 +507,7 @@ def posed_blocks(path_or_gltf, time=None, animation=0):
     """List of (node_index, primitive_index, (N, 3) positions) in output order."""
     g = path_or_gltf if isinstance(path_or_gltf, Gltf) else load(path_or_gltf)
     world = world_matrices(g, animated_trs(g, time, animation))
+    morph = morph_weights(g, time, animation)
     blocks = []
     for ni, node in enumerate(g.get("nodes")):
         if "mesh" not in node or "skin" not in node:
@@ -445,7 +522,7 @@ def posed_blocks(path_or_gltf, time=None, animation=0):
         joint_mats = np.stack([world[j] @ ibm[i] for i, j in enumerate(jn)])
         # The skinned node's own world matrix is deliberately not used.
         for pi, prim in enumerate(g.get("meshes")[node["mesh"]]["primitives"]):
-            blocks.append((ni, pi, skin_primitive(g, prim, joint_mats)))
+            blocks.append((ni, pi, skin_primitive(g, prim, joint_mats, morph[ni])))
     return blocks
 
 

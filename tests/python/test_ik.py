@@ -206,7 +206,7 @@ def test_solver_options_default_to_cpp(ball_rig):
     defaults = rigsolve.default_options("ik_solver")
     solver = rigsolve.IkSolver(ball_rig, [rigsolve.position_target("tip", (0, 1, 0))])
     assert solver.options == defaults
-    assert defaults["backend"] == "projected_lm" and defaults["start"] == "pose"
+    assert defaults["backend"] == "builtin" and defaults["start"] == "pose"
     changed = rigsolve.IkSolver(ball_rig, [rigsolve.position_target("tip", (0, 1, 0))], max_iterations=7,
                                 start="mid-range", seed=3, polish=False, rest_weight=0.5)
     o = changed.options
@@ -215,6 +215,39 @@ def test_solver_options_default_to_cpp(ball_rig):
     assert changed.options["max_iterations"] == 9 and changed.options["seed"] == 3
     assert set(rigsolve.default_options("ccd")) >= {"max_iterations", "max_step_angle"}
     assert rigsolve.default_options("fabrik")["chain_root"] == -1
+
+
+def test_backend_keyword_selects_the_solver_that_runs(skeleton, ball_rig):
+    """backend="builtin" (the default) and "ceres" both solve; Ceres' own Levenberg-Marquardt takes
+    another number of iterations on the same problem, and set_options switches between them."""
+    layout = [rigsolve.position_target("tip", (0.4, 1.0, 0.3))]
+    reports = {}
+    for backend in ["builtin", "ceres"]:
+        solver = rigsolve.IkSolver(ball_rig, layout, backend=backend, start="rest")
+        assert solver.options["backend"] == backend
+        pose, report = solver.solve(layout)
+        assert report.status == "converged", (backend, report.message)
+        tip, _ = model_positions(skeleton, pose)
+        assert np.linalg.norm(tip[3] - (0.4, 1.0, 0.3)) < 1e-5
+        reports[backend] = report.iterations
+    assert reports["builtin"] != reports["ceres"], reports
+    solver = rigsolve.IkSolver(ball_rig, layout, start="rest")
+    solver.set_options(backend="ceres")
+    assert solver.solve(layout)[1].iterations == reports["ceres"]
+    solver.set_options(backend="builtin")
+    assert solver.solve(layout)[1].iterations == reports["builtin"]
+
+
+def test_backend_old_spelling_names_the_new_one(ball_rig):
+    layout = [rigsolve.position_target("tip", (0, 1, 0))]
+    with pytest.raises(ValueError, match="backend: 'projected_lm' is now 'builtin'"):
+        rigsolve.IkSolver(ball_rig, layout, backend="projected_lm")
+    solver = rigsolve.IkSolver(ball_rig, layout)
+    with pytest.raises(ValueError, match="'projected_lm' is now 'builtin'"):
+        solver.set_options(backend="projected_lm")
+    assert solver.options["backend"] == "builtin"
+    with pytest.raises(ValueError, match="backend: 'lm' is not one of 'builtin', 'ceres'"):
+        rigsolve.IkSolver(ball_rig, layout, backend="lm")
 
 
 def test_solver_option_errors(ball_rig):

@@ -170,7 +170,7 @@ def main():
             f.write(f"p{i},foot_l,0.08,0.08,0.0,,,,,\n")
     rc, out, err = run([a.rigsolve, "ik", glb, "--rig", a.rig, "--problems", p1, "-o", s1, "--restarts", "4"])
     ck.check("ik run 1 exits 0", rc == 0, err)
-    ck.check("ik prints a summary", "problems:" in out, out)
+    ck.check("ik prints a summary naming the solver and backend that ran", "5 problems (solver lm, backend builtin): " in out, out)
     header, rows = read_solutions(s1)
     joint_names = [header[c][:-3] for c in range(6, len(header), 7)]
     ck.check("S.csv header", header[:6] == ["id", "status", "iterations", "time_us", "max_position_error", "max_orientation_error"]
@@ -208,10 +208,16 @@ def main():
                 goals[r[0]][e] = (p, q if e.startswith("hand") else None)
                 qs = ",".join(f"{v:.17g}" for v in q) if e.startswith("hand") else ",,,"
                 f.write(f"{r[0]},{e},{p[0]:.17g},{p[1]:.17g},{p[2]:.17g},{qs},\n")
-    for start in ["rest", "mid-range", "previous"]:
-        rc, out, err = run([a.rigsolve, "ik", glb, "--rig", a.rig, "--problems", p2, "-o", s2, "--start", start, "--restarts", "20"])
+    iterations = {}
+    for start, backend in [("rest", "builtin"), ("mid-range", "builtin"), ("previous", "builtin"), ("rest", "ceres")]:
+        rc, out, err = run([a.rigsolve, "ik", glb, "--rig", a.rig, "--problems", p2, "-o", s2, "--start", start, "--restarts", "20",
+                            "--backend", backend])
+        if backend != "builtin":
+            start = f"{start}, --backend {backend}"
         ck.check(f"ik run 2 ({start}) exits 0", rc == 0, err)
+        ck.check(f"ik run 2 ({start}) names the backend", f"(solver lm, backend {backend}): " in out, out)
         header2, rows2 = read_solutions(s2)
+        iterations[start] = [r[2] for r in rows2]
         worst_p = worst_o = 0.0
         for r in rows2:
             names, loc = solution_locals(header2, r)
@@ -224,6 +230,11 @@ def main():
         ck.check(f"reachable targets met by independent FK ({start})",
                  all(r[1] == "converged" for r in rows2) and worst_p < 1e-5 and worst_o < 1e-4,
                  f"statuses {[r[1] for r in rows2]}, worst {worst_p:g} m {worst_o:g} rad")
+    # --backend ceres runs another solver (Ceres' Levenberg-Marquardt, its own step control) on the same
+    # problems and iteration budget: the iteration counts differ (tests/ik's SetOptionsSwitchesTheBackendThatRuns
+    # checks by allocations that ceres::Solve runs).
+    ck.check("--backend ceres runs another solver than --backend builtin (iteration counts differ)",
+             iterations["rest"] != iterations["rest, --backend ceres"], str(iterations))
 
     # Run 3, tracking: the right hand jumps to a far spot and stays there. With --max-joint-step the
     # answers glide (no rotation moves more than the step per parameter: at most 3 steps of angle for a
@@ -269,14 +280,29 @@ def main():
              "budget_exhausted" in statuses3 and statuses3[-1] == "converged", str(statuses3))
     for bad_args, message in [(["--max-joint-step", "0.1"], "need --start previous"),
                               (["--start", "previous", "--null-space-avoidance", "0.1"], "needs --previous-weight"),
-                              (track + ["--max-joint-step", "0.1", "--ceres-problem"], "built-in solver only")]:
+                              (track + ["--max-joint-step", "0.1", "--backend", "ceres"], "built-in solver only")]:
         rc, out, err = run([a.rigsolve, "ik", glb, "--rig", a.rig, "--problems", p3, "-o", os.path.join(a.out, "never.csv")] + bad_args)
         ck.check(f"tracking options misused: {message}", rc == 1 and message in err, err)
 
     for solver in ["ccd", "fabrik"]:
         rc, out, err = run([a.rigsolve, "ik", glb, "--rig", a.rig, "--problems", p1, "-o", os.path.join(a.out, f"s_{solver}.csv"),
                             "--solver", solver, "--budget-us", "20000"])
-        ck.check(f"--solver {solver} runs", rc == 0 and "problems:" in out, err)
+        ck.check(f"--solver {solver} runs", rc == 0 and f"5 problems (solver {solver}): " in out, err + out)
+    rc, out, err = run([a.rigsolve, "ik", glb, "--rig", a.rig, "--problems", p1, "-o", os.path.join(a.out, "s_ccd.csv"),
+                        "--solver", "ccd", "--budget-us", "20000", "--backend", "ceres"])
+    ck.check("--backend ceres with --solver ccd: a warning, ignored", rc == 0 and "--backend ceres apply to --solver lm only" in err
+             and "(solver ccd): " in out, err + out)
+
+    # Old spellings: a usage error (exit 2) whose first line names the new spelling.
+    for old, new in [(["--solver", "ceres"], ["it ran rigsolve's built-in solver", "--solver lm --backend builtin (the same)",
+                                              "--backend ceres (Ceres)"]),
+                     (["--ceres-problem"], ["--ceres-problem is gone", "use --backend ceres"])]:
+        rc, out, err = run([a.rigsolve, "ik", glb, "--rig", a.rig, "--problems", p1, "-o", os.path.join(a.out, "never.csv")] + old)
+        first = (err.strip().splitlines() or [""])[0]
+        ck.check(f"{' '.join(old)} is a usage error naming the new spelling", rc == 2 and all(n in first for n in new), err)
+    rc, out, err = run([a.rigsolve, "ik", "--help"])
+    ck.check("--help lists --solver lm and --backend, not --ceres-problem",
+             rc == 0 and "{lm,ccd,fabrik}=lm" in out and "{builtin,ceres}=builtin" in out and "--ceres-problem" not in out, out)
 
     # Bad input: exit 1, one line naming the file and the problem.
     bad = os.path.join(a.out, "bad.csv")

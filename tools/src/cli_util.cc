@@ -100,6 +100,9 @@ Status WriteGlbOutput(const std::string& path, const std::vector<std::string>& i
 
 std::vector<Diagnostic> WarnUncarried(const std::string& output, const GltfDocument& source, const std::string& what) {
   std::vector<Diagnostic> parts = GltfUncarriedParts(source);
+  size_t targets = 0;
+  for (const Mesh& mesh : source.meshes) targets += mesh.primitives.empty() ? 0 : mesh.primitives[0].morph_targets.size();
+  if (targets > 0) parts.push_back({"MORPH_TARGETS", std::to_string(targets) + " morph targets (their weights applied to the positions)"});
   for (Diagnostic& part : parts) {
     part.message = "not carried (" + what + "): " + part.message;
     Warn(output + ": " + part.message);

@@ -180,7 +180,9 @@ int RunFitPose(const FitPoseOptions& options) {
     bar.Update(p.frames_done, nf, "iteration " + std::to_string(p.iteration));
     return true;
   };
-  const FitCharacter character{&skeleton, &model->mesh.rest, &model->mesh.weights};
+  // The character as the file shows it at rest: its meshes' default morph weights applied.
+  const FitCharacter character{&skeleton, &model->mesh.rest, &model->mesh.weights, model->mesh.morph_targets,
+                               model->mesh.morph_weights};
   Result<PoseFitter> fitter = markers.empty() ? PoseFitter::CreateForMesh(character, fit)
                                               : PoseFitter::CreateForMarkers(character, markers, fit);
   if (!fitter.ok()) return Fail(options.file + ": " + fitter.status().message());

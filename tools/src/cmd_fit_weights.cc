@@ -52,8 +52,19 @@ int RunFitWeights(const FitWeightsOptions& options) {
     SkinningMatrices<double>(skeleton, model_space, skinning[f]);
   }
 
+  // The character as the file shows it at rest (default morph weights applied). Weight fitting has one
+  // rest shape for every frame: morph weights the animation changes are not followed, and say so.
+  const Points3d rest = MorphedRest(model->mesh);
+  for (const MorphWeightChannel& c : model->doc.animations[*animation].morph_channels) {
+    for (const Mesh& mesh : model->doc.meshes) {
+      if (mesh.skin == 0 && mesh.source_node == c.target) {
+        Warn(options.file + ": animation '" + model->doc.animations[*animation].name + "' changes the morph weights of mesh '" +
+             mesh.name + "'; fit-weights fits the mesh at its default morph weights");
+      }
+    }
+  }
   WeightFitProblem problem;
-  problem.rest = &model->mesh.rest;
+  problem.rest = &rest;
   problem.skinning = skinning;
   problem.frames = seq->frames;
   if (options.smooth > 0) problem.triangles = model->mesh.indices;

@@ -1,10 +1,14 @@
 // rigsolve ik MODEL.glb --rig RIG.json --problems P.csv -o S.csv [--start rest|mid-range|previous]
-//     [--restarts N] [--budget-us N] [--max-iterations N] [--seed N] [--solver ceres|ccd|fabrik] [--ceres-problem]
-//     [--previous-weight W] [--max-joint-step RAD] [--null-space-avoidance GAIN]
+//     [--restarts N] [--budget-us N] [--max-iterations N] [--seed N] [--solver lm|ccd|fabrik]
+//     [--backend builtin|ceres] [--previous-weight W] [--max-joint-step RAD] [--null-space-avoidance GAIN]
 //
-// The last three are IkSolverOptions' frame-to-frame tracking options (docs/ik-rig.md): they act on warm
-// starts only, so they need --start previous (each problem starts from the previous answer) and the
-// ceres solver.
+// --solver lm (the default) is IkSolver, whose --backend is builtin (rigsolve's projected
+// Levenberg-Marquardt, IkBackend::kBuiltin, the default) or ceres (Ceres itself, IkBackend::kCeres);
+// ccd and fabrik are the baselines of ccd.h / fabrik.h, for which --restarts and --backend ceres are
+// ignored with a warning. The last three are IkSolverOptions' frame-to-frame tracking options
+// (docs/ik-rig.md): they act on warm starts only, so they need --start previous (each problem starts
+// from the previous answer) and --solver lm. The summary line on stdout names the solver (and with lm
+// the backend) that ran.
 //
 // P.csv (header row `id,effector,px,py,pz,qx,qy,qz,qw,weight`): rows sharing an id are one problem with
 // several effectors (named as in the rig file); an empty quaternion means a position target, a full
@@ -121,18 +125,19 @@ int RunIk(const IkOptions& options) {
   const bool tracking = options.previous_weight > 0 || options.max_joint_step > 0 || options.null_space_avoidance > 0;
   if (tracking && (options.start != "previous" || ccd || fabrik)) {
     return Fail("--previous-weight, --max-joint-step and --null-space-avoidance act on warm starts: they need "
-                "--start previous and --solver ceres");
+                "--start previous and --solver lm");
   }
   // The next two are also IkSolverOptions::Validate rules (checked below); kept here to word them by flag.
-  if (options.max_joint_step > 0 && options.ceres_problem) {
-    return Fail("--max-joint-step applies to the built-in solver only, not to --ceres-problem");
+  const bool on_ceres = options.backend == "ceres";
+  if (options.max_joint_step > 0 && on_ceres) {
+    return Fail("--max-joint-step applies to the built-in solver only (--backend builtin), not to --backend ceres");
   }
   if (options.null_space_avoidance > 0 && options.previous_weight <= 0) {
     return Fail("--null-space-avoidance needs --previous-weight > 0 (it moves the start along the null space of "
                 "the pull towards the previous answer)");
   }
-  if ((ccd || fabrik) && (options.restarts > 0 || options.ceres_problem)) {
-    Warn("--restarts and --ceres-problem apply to --solver ceres only; ignored");
+  if ((ccd || fabrik) && (options.restarts > 0 || on_ceres)) {
+    Warn("--restarts and --backend ceres apply to --solver lm only; ignored");
   }
   if (Status s = CheckOutputPath(options.output, {".csv"}, {options.file, options.rig, options.problems}); !s.ok()) {
     return Fail(s.message());
@@ -151,7 +156,7 @@ int RunIk(const IkOptions& options) {
   }
 
   IkSolverOptions so;
-  so.backend = options.ceres_problem ? IkBackend::kCeres : IkBackend::kProjectedLm;
+  so.backend = on_ceres ? IkBackend::kCeres : IkBackend::kBuiltin;
   so.start = options.start == "rest" ? IkStart::kRest : options.start == "mid-range" ? IkStart::kMidRange : IkStart::kPose;
   so.max_restarts = options.restarts;
   so.max_time_us = options.budget_us;
@@ -181,7 +186,7 @@ int RunIk(const IkOptions& options) {
   std::unique_ptr<FabrikSolver> fabrik_solver = fabrik ? std::make_unique<FabrikSolver>(*rig, fabrik_options) : nullptr;
 #endif
 
-  // The start pose of the other solvers (the Ceres solver starts by its own IkStart).
+  // The start pose of the other solvers (IkSolver starts by its own IkStart).
   const Pose rest = RestPose(skeleton);
   Pose mid = rest;
   {
@@ -237,7 +242,8 @@ int RunIk(const IkOptions& options) {
     return f ? Status::Ok() : IoError(temp + ": write failed");
   });
   if (!written.ok()) return Fail(written.message());
-  std::cout << problems->size() << " problems: " << counts[IkStatus::kConverged] << " converged, "
+  const std::string ran = ccd || fabrik ? options.solver : "lm, backend " + std::string(IkBackendName(so.backend));
+  std::cout << problems->size() << " problems (solver " << ran << "): " << counts[IkStatus::kConverged] << " converged, "
             << counts[IkStatus::kUnreachableBestEffort] << " unreachable_best_effort, " << counts[IkStatus::kBudgetExhausted]
             << " budget_exhausted, " << counts[IkStatus::kInvalidInput] << " invalid_input\n";
   return 0;

@@ -47,13 +47,15 @@ nlohmann::json Describe(const GltfDocument& doc) {
                        {"max_influences", MaxInfluences(p.weights)},
                        {"weight_sum", {{"min", st.min_sum}, {"max", st.max_sum}, {"unnormalized", st.num_unnormalized}, {"zero", st.num_zero}}}});
     }
-    j["meshes"].push_back({{"name", mesh.name}, {"skin", mesh.skin}, {"primitives", prims}});
+    j["meshes"].push_back({{"name", mesh.name}, {"skin", mesh.skin}, {"primitives", prims},
+                           {"morph_weights", mesh.morph_weights}, {"morph_target_names", mesh.morph_target_names}});
   }
   j["static_meshes"] = doc.num_static_meshes;
   j["animations"] = nlohmann::json::array();
   for (const Animation& a : doc.animations) {
     j["animations"].push_back({{"name", a.name}, {"start", a.StartTime()}, {"end", a.EndTime()},
-                               {"duration", a.EndTime()}, {"channels", a.channels.size()}});
+                               {"duration", a.EndTime()}, {"channels", a.channels.size()},
+                               {"morph_weight_channels", a.morph_channels.size()}});
   }
   j["diagnostics"] = nlohmann::json::array();
   for (const Diagnostic& d : doc.diagnostics) j["diagnostics"].push_back({{"code", d.code}, {"message", d.message}});
@@ -72,6 +74,11 @@ void PrintText(const std::string& file, const nlohmann::json& j) {
   }
   for (const auto& mesh : j["meshes"]) {
     std::cout << "mesh '" << mesh["name"].get<std::string>() << "' (skin " << mesh["skin"] << ")\n";
+    if (!mesh["morph_weights"].empty()) {
+      std::cout << "  " << mesh["morph_weights"].size() << " morph target(s), default weights " << mesh["morph_weights"].dump();
+      if (!mesh["morph_target_names"].empty()) std::cout << ", names " << mesh["morph_target_names"].dump();
+      std::cout << "\n";
+    }
     for (const auto& p : mesh["primitives"]) {
       const auto& ws = p["weight_sum"];
       std::cout << "  " << p["vertices"] << " vertices, " << p["triangles"] << " triangles, " << p["influence_sets"]
@@ -82,7 +89,8 @@ void PrintText(const std::string& file, const nlohmann::json& j) {
   if (j["static_meshes"].get<int>() > 0) std::cout << j["static_meshes"] << " unskinned mesh node(s), not read\n";
   for (const auto& a : j["animations"]) {
     std::cout << "animation '" << a["name"].get<std::string>() << "': " << a["duration"].get<double>() << " s (keys "
-              << a["start"].get<double>() << ".." << a["end"].get<double>() << "), " << a["channels"] << " channels\n";
+              << a["start"].get<double>() << ".." << a["end"].get<double>() << "), " << a["channels"] << " channels"
+              << (a["morph_weight_channels"].get<size_t>() > 0 ? ", " + std::to_string(a["morph_weight_channels"].get<size_t>()) + " morph weight channel(s)" : std::string()) << "\n";
   }
   std::cout << j["diagnostics"].size() << " spec violation(s) or skipped feature(s)\n";
   for (const auto& d : j["diagnostics"]) {

@@ -49,8 +49,8 @@ struct IkOptions {
   double budget_us = 0;             // 0: no time budget
   int max_iterations = 1000;
   uint64_t seed = 0;
-  std::string solver = "ceres";     // ceres | ccd | fabrik
-  bool ceres_problem = false;       // the ceres::Problem backend instead of the built-in LM
+  std::string solver = "lm";        // lm (IkSolver, Levenberg-Marquardt) | ccd | fabrik
+  std::string backend = "builtin";  // with lm: builtin (rigsolve's own LM) | ceres (a ceres::Problem)
   // Frame-to-frame tracking with --start previous (IkSolverOptions of the same names; 0: off).
   double previous_weight = 0;
   double max_joint_step = 0;

@@ -39,6 +39,18 @@ CLI::Validator AtLeastZero(bool strict) {
 CLI::Validator Positive() { return AtLeastZero(true); }
 CLI::Validator NonNegative() { return AtLeastZero(false); }
 
+// A value that used to be accepted and no longer is: a usage error whose message says what to write
+// instead (placed before IsMember, whose "not in {...}" would not). No description, so --help shows
+// only the current choices.
+CLI::Validator Retired(const std::string& value, const std::string& message) {
+  return CLI::Validator([value, message](std::string& text) { return text == value ? message : std::string(); }, "");
+}
+
+// A flag that used to exist: hidden from --help; giving it is a usage error, `message` (one line).
+void AddRetiredFlag(CLI::App* app, const std::string& name, const std::string& message) {
+  app->add_flag_callback(name, [message] { throw CLI::ValidationError(message); })->group("");
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -83,14 +95,20 @@ int main(int argc, char** argv) {
   ik_cmd->add_option("-o,--output", ik.output, "S.csv: one row per problem with its status, errors and local joint transforms")->required();
   ik_cmd->add_option("--start", ik.start, "Start pose of each problem")
       ->check(CLI::IsMember({"rest", "mid-range", "previous"}))->capture_default_str();
-  ik_cmd->add_option("--restarts", ik.restarts, "Seeded random restarts (ceres solver)")->check(NonNegative())->capture_default_str();
+  ik_cmd->add_option("--restarts", ik.restarts, "Seeded random restarts (lm solver)")->check(NonNegative())->capture_default_str();
   ik_cmd->add_option("--budget-us", ik.budget_us, "Wall-clock budget per problem in microseconds (0: none)")
       ->check(NonNegative())->capture_default_str();
   ik_cmd->add_option("--max-iterations", ik.max_iterations, "Iteration budget per problem")->check(Positive())->capture_default_str();
   ik_cmd->add_option("--seed", ik.seed, "Seed of the random restarts")->capture_default_str();
-  ik_cmd->add_option("--solver", ik.solver, "ceres: rigsolve's bounded Levenberg-Marquardt; ccd, fabrik: baselines")
-      ->check(CLI::IsMember({"ceres", "ccd", "fabrik"}))->capture_default_str();
-  ik_cmd->add_flag("--ceres-problem", ik.ceres_problem, "Solve through a ceres::Problem (reference backend) instead of the built-in solver");
+  ik_cmd->add_option("--solver", ik.solver, "lm: IkSolver, bounded Levenberg-Marquardt (its backend: --backend); ccd, fabrik: baselines")
+      ->check(Retired("ceres", "'ceres' is gone: it ran rigsolve's built-in solver; use --solver lm --backend builtin (the same) "
+                               "or --solver lm --backend ceres (Ceres)"))
+      ->check(CLI::IsMember({"lm", "ccd", "fabrik"}))->capture_default_str();
+  ik_cmd->add_option("--backend", ik.backend,
+                     "With --solver lm: builtin (rigsolve's projected Levenberg-Marquardt, no allocation per solve) or ceres "
+                     "(the same problem through a reused ceres::Problem)")
+      ->check(CLI::IsMember({"builtin", "ceres"}))->capture_default_str();
+  AddRetiredFlag(ik_cmd, "--ceres-problem", "--ceres-problem is gone: use --backend ceres (the same ceres::Problem backend)");
   ik_cmd->add_option("--previous-weight", ik.previous_weight,
                      "With --start previous: pull towards the previous answer (1e-4 for tracking; docs/ik-rig.md)")
       ->check(NonNegative())->capture_default_str();

@@ -1,5 +1,6 @@
 #include "posing.h"
 
+#include <algorithm>
 #include <array>
 #include <iostream>
 #include <map>
@@ -9,6 +10,7 @@
 #include "rigsolve/rig/fk.h"
 #include "rigsolve/rig/pose.h"
 #include "rigsolve/skin/cor.h"
+#include "rigsolve/skin/morph_targets.h"
 
 namespace rigsolve::cli {
 
@@ -25,6 +27,12 @@ Result<int> FindAnimation(const GltfDocument& doc, const std::string& text) {
   } catch (const std::exception&) {
   }
   return NotFound("no animation '" + text + "' (the file has " + std::to_string(n) + ")");
+}
+
+std::vector<double> MorphWeightsAt(const GltfDocument& doc, const Mesh& mesh, int animation, double t) {
+  std::vector<double> weights = mesh.morph_weights;
+  if (animation >= 0) SampleMorphWeights(doc.animations[animation], mesh.source_node, t, weights);
+  return weights;
 }
 
 Result<PosableDocument> PreparePosing(const GltfDocument& doc, SkinningMethod method) {
@@ -76,12 +84,13 @@ Result<PosedPrimitives> PoseAt(const PosableDocument& posable, int animation, do
   out.poses = std::move(poses);
   size_t index = 0;
   for (const Mesh& mesh : doc.meshes) {
+    const std::vector<double> weights = MorphWeightsAt(doc, mesh, animation, t);
     for (const MeshPrimitive& prim : mesh.primitives) {
       const size_t i = index++;
       Points3d positions, normals;
       if (mesh.skin < 0) {
-        positions = prim.positions;
-        normals = prim.normals;
+        RIGSOLVE_RETURN_IF_ERROR(ApplyMorphTargets(prim.positions, prim.morph_targets, weights, MorphAttribute::kPositions, &positions));
+        RIGSOLVE_RETURN_IF_ERROR(ApplyMorphTargets(prim.normals, prim.morph_targets, weights, MorphAttribute::kNormals, &normals));
       } else {
         SkinMeshInput in;
         in.method = posable.method;
@@ -89,6 +98,8 @@ Result<PosedPrimitives> PoseAt(const PosableDocument& posable, int animation, do
         in.rest = &prim.positions;
         in.rest_normals = &prim.normals;
         in.weights = &posable.weights[i];
+        in.morph_targets = prim.morph_targets;
+        in.morph_weights = weights;
         if (posable.method == SkinningMethod::kCor) in.centers = &posable.centers[i];
         RIGSOLVE_RETURN_IF_ERROR(SkinMesh(in, &positions, &normals));
       }
@@ -153,6 +164,8 @@ Result<GltfDocument> PosedDocument(const GltfDocument& source, const PosedPrimit
       ++index;
     }
     mesh.skin = -1;
+    // The posed positions hold the morph; the targets stay in the file at weight zero.
+    std::fill(mesh.morph_weights.begin(), mesh.morph_weights.end(), 0.0);
   }
   out.animations.clear();
   return out;

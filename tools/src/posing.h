@@ -23,8 +23,12 @@ struct PosableDocument {
 };
 Result<PosableDocument> PreparePosing(const GltfDocument& doc, SkinningMethod method = SkinningMethod::kLbs);
 
+// A mesh's morph weights at time t: its defaults, overridden by the animation's weights channel for its
+// node (animation -1: the defaults).
+std::vector<double> MorphWeightsAt(const GltfDocument& doc, const Mesh& mesh, int animation, double t);
+
 // World-space positions and normals of every skinned primitive at time t of animation `animation`
-// (-1: the rest pose), document order.
+// (-1: the rest pose), document order; morph targets applied first (MorphWeightsAt).
 struct PosedPrimitives {
   std::vector<Pose> poses;  // one per skin: its joints' local transforms at t
   std::vector<Points3d> positions;
@@ -38,7 +42,8 @@ Result<PosedPrimitives> PoseAt(const PosableDocument& posable, int animation, do
 void PrintVolumeChanges(const GltfDocument& doc, const PosedPrimitives& posed, double t);
 
 // The document at the posed time: every skinned mesh baked (world-space positions and normals, no skin),
-// every skeleton's rest pose set to the pose (so that what hangs under a joint follows), no animation.
+// every skeleton's rest pose set to the pose (so that what hangs under a joint follows), morph weights
+// zero (the baked positions hold the morph), no animation.
 // It keeps the source's file: written, everything else of it passes through (gltf.h WriteGlb).
 Result<GltfDocument> PosedDocument(const GltfDocument& source, const PosedPrimitives& posed);
 

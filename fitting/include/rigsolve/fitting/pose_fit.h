@@ -12,7 +12,7 @@
 //
 // The problem, per frame f with parameters x_f:
 //   cost = ½ Σ_o c_o ρ(|p_o(x_f) − y_o|²) + ½ rest_weight Σ_i (x_fi − rest_i)² + ½ smoothness Σ_i (x_fi − x_(f−1)i)²
-// where p_o is the skinned position of observation o (a vertex; or a marker: a point on a joint or on the
+// where p_o is the skinned position (of the rest mesh with the character's morph targets applied) of observation o (a vertex; or a marker: a point on a joint or on the
 // surface), y_o its observed position, c_o its confidence and ρ the robust loss (identity, Huber or Cauchy
 // with a scale in metres: ρ(s) = s for s ≤ scale², 2 scale √s − scale² beyond for Huber; scale² log(1 +
 // s / scale²) for Cauchy). Parameters are an IkRig's (ik_rig.h: joint models with exact limits as box
@@ -68,6 +68,12 @@ struct FitCharacter {
   const Skeleton* skeleton = nullptr;
   const Points3d* rest = nullptr;         // V x 3, bind-time model space
   const SkinWeights* weights = nullptr;   // V x k, skeleton joint indices; rows are normalised by the fitter
+  // Morph targets over the rest mesh and their weights (morph_targets.h; a glTF character's default
+  // weights: SkinnedMeshSet::morph_targets / morph_weights). The observation model skins
+  // rest + Σ_t w_t Δ_t, as glTF and three.js apply morphs before skinning; the weights are given, not
+  // fitted. Copied at creation; empty: none.
+  std::span<const MorphTarget> morph_targets = {};
+  std::span<const double> morph_weights = {};
 };
 
 struct RobustLoss {

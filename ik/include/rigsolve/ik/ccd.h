@@ -1,5 +1,5 @@
-// Cyclic coordinate descent (CCD) IK over an IkRig: a simple, robust baseline to pick instead of the
-// Ceres solver, and the one the convergence bench compares against.
+// Cyclic coordinate descent (CCD) IK over an IkRig: a simple, robust baseline to pick instead of
+// IkSolver (ik_solver.h), and the one the convergence bench compares against.
 //
 //   IkRig rig = ...;                                        // joint models with limits, effectors
 //   std::vector<IkTarget> targets = {IkTarget::Position(rig.FindEffector("hand"), Vector3d(0.3, 1.1, 0.2))};
@@ -33,9 +33,9 @@
 // together (every joint sees all targets below it).
 //
 // Targets supported: kPosition, kOrientation, kPose, any number, any effectors. kAim and kPole give
-// kInvalidInput (use aim.h / two_bone.h, or the Ceres solver). Targets with weight 0 are ignored.
+// kInvalidInput (use aim.h / two_bone.h, or IkSolver). Targets with weight 0 are ignored.
 // Only rotations are solved: a translating root (IkRigDesc::root_translates) keeps its translation.
-// Joint stiffness and the rest / previous-frame regularisers of the Ceres solver are not used.
+// Joint stiffness and the rest / previous-frame regularisers of IkSolver are not used.
 //
 // Report (see ik_target.h; errors measured by EvaluateTargets, as for every solver):
 //   kConverged             every weighted target within position_tolerance (m) and

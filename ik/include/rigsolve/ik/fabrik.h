@@ -1,5 +1,5 @@
 // FABRIK (forward and backward reaching IK, Aristidou & Lasenby 2011) over an IkRig: a baseline for
-// position targets on chains, to pick instead of the Ceres solver and to compare against in the bench.
+// position targets on chains, to pick instead of IkSolver (ik_solver.h) and to compare against in the bench.
 //
 //   IkRig rig = ...;
 //   std::vector<IkTarget> targets = {IkTarget::Position(rig.FindEffector("tail_tip"), Vector3d(0.2, 0.4, -0.9))};
@@ -37,7 +37,7 @@
 // common chain_root) are solved in turn each iteration and may pull against each other.
 //
 // Targets supported: kPosition only, one or more (on different effectors). kOrientation, kPose, kAim and
-// kPole give kInvalidInput (use CCD or the Ceres solver for orientations). Weight 0 targets are ignored;
+// kPole give kInvalidInput (use CCD or IkSolver for orientations). Weight 0 targets are ignored;
 // other weights do not change FABRIK's steps (only the convergence measure). Only rotations are solved:
 // a translating root keeps its translation.
 //

@@ -1,5 +1,5 @@
 // What a pose achieves: each target's error by forward kinematics, the same measure for every solver
-// (Ceres, analytic, CCD, FABRIK), so their reports compare.
+// (IkSolver on either backend, analytic, CCD, FABRIK), so their reports compare.
 //
 //   Status s = ValidateTargets(rig, targets);             // kInvalidArgument names the bad target
 //   EvaluateTargets(rig, pose, targets, &report);         // fills errors and the max fields

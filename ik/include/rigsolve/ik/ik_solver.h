@@ -30,20 +30,26 @@
 // radians for hinge, Euler, ball (rotation vector) and twist; swing parameters are cone-normalised
 // (1 ≈ 76 % of the half-angle); translation in metres.
 //
-// Solver. The default backend is a projected Levenberg-Marquardt in the manner of ceres::TinySolver
-// (Nielsen's damping update, Marquardt's diagonal diag(JᵀJ) floored at 1e-2 of its largest entry,
-// Ceres' tolerance names), with an active set for the bounds (parameters at a bound whose gradient, or whose step, points
-// out of the box stay fixed for the step) and each step projected onto the box. The linear system is solved in the smaller of its two forms: (JᵀJ + Λ) dx =
-// -g when residuals outnumber parameters, else (I + J Λ⁻¹ Jᵀ) z = r - J s (Woodbury), which is what
-// keeps a 24-joint tail with one position target at a 3 x 3 Cholesky per iteration. Jacobians are
-// analytic for the kinematic chain (joint angular velocities crossed with lever arms) with each joint
-// model's local derivative by ceres::Jet autodiff, and aim / pole residuals by Jet autodiff; tests check
-// them against central finite differences. Exact for uniform joint scale (any value); with non-uniform
-// scale the rotation derivatives are approximate, which slows convergence but never the error measure.
-// IkBackend::kCeres solves the same problem with a reused ceres::Problem (the same analytic cost
-// function, box bounds through SetParameterLowerBound / UpperBound, DENSE_QR): useful as a reference;
+// Solver: two backends over the same problem (IkSolverOptions::backend, IkBackendName).
+// IkBackend::kBuiltin, the default, is rigsolve's own projected Levenberg-Marquardt in the manner of
+// ceres::TinySolver (Nielsen's damping update, Marquardt's diagonal diag(JᵀJ) floored at 1e-2 of its
+// largest entry, Ceres' tolerance names); it never calls ceres::Solve. It keeps an active set for the
+// bounds (parameters at a bound whose gradient, or whose step, points out of the box stay fixed for the
+// step) and projects each step onto the box. The linear system is solved in the smaller of its two
+// forms: (JᵀJ + Λ) dx = -g when residuals outnumber parameters, else (I + J Λ⁻¹ Jᵀ) z = r - J s
+// (Woodbury), which is what keeps a 24-joint tail with one position target at a 3 x 3 Cholesky per
+// iteration. Jacobians are analytic for the kinematic chain (joint angular velocities crossed with lever
+// arms) with each joint model's local derivative by ceres::Jet autodiff, and aim / pole residuals by Jet
+// autodiff; tests check them against central finite differences. Exact for uniform joint scale (any
+// value); with non-uniform scale the rotation derivatives are approximate, which slows convergence but
+// never the error measure. IkBackend::kCeres solves the same problem with Ceres itself: a ceres::Problem
+// built once per solver and reused (the same analytic cost function, box bounds through
+// SetParameterLowerBound / UpperBound, DENSE_QR, Ceres' Levenberg-Marquardt, one ceres::Solve per
+// attempt). kBuiltin is the default because, as measured (docs/benchmarks.md, "Backends side by side":
+// the TRAC-IK protocol on the 7-DOF arms, the 24-joint tail and the humanoid, 5 ms budget), it is 4.7 to
+// 35 times faster on the median and succeeds within the budget at least as often on every row, and because
 // ceres::Solve allocates on every call (it builds its reduced program, evaluator and linear solver each
-// time), so runtime code should keep the default.
+// time) where runtime code must not allocate per solve. kCeres is a reference.
 //
 // Starts and restarts. The first attempt starts from `start` (the pose passed in, the rest pose, or the
 // middle of every range); from rest or mid-range, when the translating root is a ball joint, the root
@@ -106,7 +112,7 @@
 // the first attempt), time_us the wall time of the whole call.
 //
 // Allocation and threads: Create allocates everything; Solve allocates nothing once `report`'s vectors
-// and message have grown to size (reuse one IkReport; the default backend only). A solver is not
+// and message have grown to size (reuse one IkReport; IkBackend::kBuiltin only). A solver is not
 // thread-safe; use one per thread (they may share the rig, which is read-only).
 #pragma once
 
@@ -129,13 +135,15 @@ enum class IkStart {
 };
 const char* IkStartName(IkStart start);  // "pose", "rest", "mid-range"
 
+// Which solver runs (see "Solver" above).
 enum class IkBackend {
-  kProjectedLm,  // built in, no allocation per solve
-  kCeres,        // ceres::Problem reused across calls, DENSE_QR; allocates inside ceres::Solve
+  kBuiltin,  // rigsolve's projected Levenberg-Marquardt; no allocation per solve; the default
+  kCeres,    // Ceres: a ceres::Problem reused across calls, DENSE_QR; allocates inside ceres::Solve
 };
+const char* IkBackendName(IkBackend backend);  // "builtin", "ceres": the CLI's --backend and Python's backend=
 
 struct IkSolverOptions {
-  IkBackend backend = IkBackend::kProjectedLm;
+  IkBackend backend = IkBackend::kBuiltin;
   IkStart start = IkStart::kPose;
 
   // Hard budgets per Solve call, over every attempt. An iteration is one linear solve (accepted or
@@ -178,12 +186,12 @@ struct IkSolverOptions {
   // null_space_avoidance > 0 needs previous_weight > 0: IsValid / Validate reject it otherwise.
   double null_space_avoidance = 0;
   double null_space_avoidance_step = 0.02;
-  // Per-frame step box for warm starts (IkStart::kPose, the default backend; >= 0, 0 turns it off): no
+  // Per-frame step box for warm starts (IkStart::kPose, IkBackend::kBuiltin; >= 0, 0 turns it off): no
   // rotation parameter moves more than max_joint_step (radians for hinge, Euler, ball and twist) from the
   // pose passed in. When the targets cannot be met within it, the answer moves towards the ordinary
   // solve's answer by that much, status budget_exhausted ("per-frame joint step ... spent"); the next
   // solves, started from the pose returned, go on towards the same solution (see above).
-  // max_joint_step > 0 with backend IkBackend::kCeres is rejected by IsValid / Validate (built-in
+  // max_joint_step > 0 with backend IkBackend::kCeres is rejected by IsValid / Validate (the built-in
   // solver only). With a cold start (rest, mid-range) it has no effect.
   double max_joint_step = 0;
 
@@ -192,7 +200,7 @@ struct IkSolverOptions {
   // step), right for a warm start near the answer (2 iterations a frame for the humanoid following a
   // smooth path, against 8 with 1); starts from rest, mid-range or a random restart are far from the
   // answer, where 1 saves the rejected first steps (half the iterations on the Panda-like arm, a third
-  // on the humanoid of the convergence tests). The kCeres backend keeps Ceres' own default.
+  // on the humanoid of the convergence tests). IkBackend::kCeres keeps Ceres' own default.
   double initial_trust_region_radius = 1;      // rest / mid-range starts and restarts
   double warm_start_trust_region_radius = 1e4;  // the first attempt of an IkStart::kPose start
   double min_relative_decrease = 1e-3;       // in [0, 1): a step is accepted when actual / predicted > this

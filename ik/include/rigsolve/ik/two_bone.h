@@ -45,8 +45,8 @@
 //
 // Assumptions: model transforms are rigid up to a uniform scale (a joint's own scale may be anything;
 // its parents' must be conformal for a local correction to act as the model-space rotation it stands
-// for), with positive determinant (no mirroring). Joint limits are not applied (see ccd.h or the Ceres
-// solver for limited chains).
+// for), with positive determinant (no mirroring). Joint limits are not applied (see ccd.h or
+// ik_solver.h for limited chains).
 //
 // Cost: about a hundred flops and a handful of trigonometric calls; no allocation; Run() is const and
 // thread-safe.

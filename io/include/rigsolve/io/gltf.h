@@ -17,8 +17,11 @@
 //   merged into k = 4n influences per vertex, joint indices remapped from skin.joints slots to skeleton
 //   joints. The skinned mesh node's own transform is ignored, as the spec requires, so skinning with the
 //   skeleton's model space gives glTF world space. Meshes without a skin are not read (counted only).
-// - Every animation, channels targeting nodes by index (translation / rotation / scale; morph-target
-//   weights are skipped with a diagnostic), sampled by rigsolve::SampleAnimation.
+// - Morph targets of those primitives (POSITION and NORMAL displacements; TANGENT ones pass through to
+//   the writer only), the default weights (node, else mesh, else zero) and extras.targetNames.
+// - Every animation, channels targeting nodes by index (translation / rotation / scale, sampled by
+//   rigsolve::SampleAnimation; morph-target weights of nodes with morph targets, by SampleMorphWeights;
+//   a weights channel of a node without them is skipped with a diagnostic).
 // - Sparse accessors are applied; normalized integer components are decoded; every accessor's extent is
 //   checked against its buffer view and buffer.
 //
@@ -28,7 +31,8 @@
 // matrices, node transforms or animation keys; a node matrix that is not a TRS (shear, projective); a
 // node hierarchy with a cycle or a node with two parents; a skin whose joints do not share one root;
 // JOINTS_n indices past skin.joints; negative weights; animation key times that are not increasing, or
-// sampler input/output counts that disagree; more than `max_accessor_elements` in one accessor.
+// sampler input/output counts that disagree; primitives of a mesh with different morph-target counts, a
+// target's attribute of another vertex count, or default weights of another count than the targets; more than `max_accessor_elements` in one accessor.
 // Weights that do not sum to one are *not* an error: they are counted in diagnostics (and the `pose`
 // command renormalises them with a warning).
 // - The parsed file itself (GltfDocument::source, opaque): its JSON, buffers and image bytes, and a copy
@@ -47,6 +51,7 @@
 #include "rigsolve/rig/skeleton.h"
 #include "rigsolve/rig/status.h"
 #include "rigsolve/rig/types.h"
+#include "rigsolve/skin/morph_targets.h"
 #include "rigsolve/skin/skin_weights.h"
 
 namespace rigsolve {
@@ -59,12 +64,19 @@ struct MeshPrimitive {
   SkinWeights weights;             // V x k, skeleton joint indices; empty for a static mesh
   int influence_sets = 0;          // how many JOINTS_n/WEIGHTS_n pairs the file held
   int source_primitive = -1;       // its index in the glTF mesh's primitives (reader); -1 for new ones
+  // glTF morph targets: POSITION and NORMAL displacements (morph_targets.h). Every primitive of a mesh
+  // has the same number, one per entry of Mesh::morph_weights.
+  std::vector<MorphTarget> morph_targets = {};
 };
 
 struct Mesh {
   std::string name;
   int skin = -1;  // index into GltfDocument::skins, or -1 for a static (already posed) mesh
   std::vector<MeshPrimitive> primitives;
+  // Default morph-target weights, one per target: the node's `weights`, else the mesh's, else zeros.
+  // An animation's weights channel for source_node overrides them (SampleMorphWeights).
+  std::vector<double> morph_weights = {};
+  std::vector<std::string> morph_target_names = {};  // the mesh's extras.targetNames, when it has them
   // The glTF node and mesh this was read from (reader); -1 for meshes built in memory.
   int source_node = -1;
   int source_mesh = -1;
@@ -118,8 +130,8 @@ struct GltfWriteOptions {
 
 // The parts of the file behind `document` (its source) that GltfDocument does not hold, one Diagnostic
 // per kind present, code and a count in words, e.g. {"MATERIALS", "3 materials"}: materials, textures,
-// images, UV sets (TEXCOORD_n), vertex colours, tangents,
-// morph targets, unskinned meshes, cameras, lights (KHR_lights_punctual), other extensions.
+// images, UV sets (TEXCOORD_n), vertex colours, tangents, morph-target displacements other than
+// POSITION and NORMAL, unskinned meshes, cameras, lights (KHR_lights_punctual), other extensions.
 // These pass through WriteGlb's edit; a format or a write without them (OBJ, a new .glb) loses them.
 // Empty for a document without a source.
 std::vector<Diagnostic> GltfUncarriedParts(const GltfDocument& document);
@@ -141,9 +153,13 @@ struct GltfWriteSummary {
 // - a primitive's POSITION, NORMAL, indices or weights (JOINTS_n / WEIGHTS_n, as skin slots; joints the
 //   skin did not list are appended to it) when they differ, and COLOR_0 when colours are set;
 // - a joint node's transform and name, a skin's inverse bind matrices, when they differ;
-// - animations: one equal to an animation as read passes through as it was; any other is written anew,
-//   keeping the channels rigsolve does not read (morph weights) of the source animation of the same
-//   name; source animations the document no longer holds are removed.
+// - a primitive's morph-target displacements (a removed one as zeros), and a mesh's morph_weights as its
+//   node's `weights`, when they differ (the target count must stay the file's);
+// - animations: one equal to an animation as read passes through as it was; any other is written anew
+//   (joint and morph-weight channels from the document, one per target, the later winning), keeping the
+//   channels rigsolve does not read (pointer extensions) of the source animation of the same name;
+//   source animations the document no longer holds are removed. A baked mesh (skin -1) is shown with
+//   its morph_weights, its targets kept.
 // Accessors are edited in place where nothing else shares them. Every buffer (external and data URIs
 // too) goes into the .glb's binary chunk, as does every image given by a URI that the output could not
 // resolve (files beside the input, data URIs). A document whose skins or meshes no longer match the file
@@ -154,7 +170,9 @@ struct GltfWriteSummary {
 // several roots gets one extra identity root node, since glTF wants a common root), each mesh as a root
 // node (skinned when mesh.skin >= 0), every animation with its channels retargeted to the written nodes
 // (channels whose target is in no skeleton are dropped; animations left empty are not written; rotation
-// keys are normalised). POSITION min/max are filled. The output passes the Khronos validator with 0
+// keys are normalised). Morph targets are written with their primitive, morph_weights as the mesh's
+// `weights` (when one is non-zero), morph_target_names as extras.targetNames, and morph-weight channels
+// whose target is a written mesh's source_node on that mesh's node. POSITION min/max are filled. The output passes the Khronos validator with 0
 // errors. WriteGlb writes a temporary file beside `path` and renames it into place.
 // Fails, before writing anything, with kOutOfRange when a mesh's skin is neither -1 nor a valid skin or
 // a triangle index is >= V; with the weights' own Validate() status when they fail it; with kIoError
@@ -162,7 +180,8 @@ struct GltfWriteSummary {
 // skeleton is empty; a mesh has no primitives or a primitive no vertices; positions, normals, transforms
 // or keys hold NaN/Inf or values beyond float range; normals do not match the vertex count or are zero;
 // a skinned primitive has no weights, weights for another vertex count, or a vertex whose weights are
-// all zero; a non-indexed vertex count or an index count is not a multiple of 3; an animation fails
+// all zero; primitives of a mesh hold different numbers of morph targets, or morph_weights,
+// morph_target_names or a morph-weight channel count another number; a non-indexed vertex count or an index count is not a multiple of 3; an animation fails
 // Validate(), has negative key times, key times that collide once rounded to float, or a zero rotation;
 // a name is not valid UTF-8.
 Status WriteGlb(const std::string& path, const GltfDocument& document, const GltfWriteOptions& options = {},

@@ -85,7 +85,15 @@ struct SkinnedMeshSet {
   };
   std::vector<Part> parts;  // document order
   int document_vertices = 0;  // vertices of every primitive of every mesh: the rows of a `pose -o` frame
+  // The parts' morph targets over the V gathered vertices: every target of every mesh with parts, in
+  // mesh order, displacing that mesh's rows only (zero elsewhere), and the meshes' default weights.
+  // The character as the file shows it at rest is rest + Σ w δ (MorphedRest; what `pose` skins).
+  std::vector<MorphTarget> morph_targets;
+  std::vector<double> morph_weights;
 };
+
+// rest with the set's default morph weights applied (rest itself when there are none).
+Points3d MorphedRest(const SkinnedMeshSet& set);
 
 // The triangle corners of a primitive (F x 3): its indices, or 0 1 2, 3 4 5, ... when it is non-indexed
 // (glTF draws consecutive vertex triples; a trailing 1 or 2 vertices make no triangle).

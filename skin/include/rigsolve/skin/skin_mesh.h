@@ -16,6 +16,7 @@
 
 #include "rigsolve/rig/status.h"
 #include "rigsolve/rig/types.h"
+#include "rigsolve/skin/morph_targets.h"
 #include "rigsolve/skin/skin_weights.h"
 
 namespace rigsolve {
@@ -38,10 +39,14 @@ struct SkinMeshInput {
   const SkinWeights* weights = nullptr;       // V x k
   const Points3d* centers = nullptr;          // kCor: V x 3 centres of rotation (cor.h)
   std::span<const float> blend;               // kBlend: V factors in [0, 1]; empty: 0.5 everywhere
+  // Morph targets applied to rest and rest_normals before skinning (morph_targets.h), one weight each;
+  // empty: none. kCor's centres are used as given (compute them on the base mesh, as a file's are).
+  std::span<const MorphTarget> morph_targets = {};
+  std::span<const double> morph_weights = {};
 };
 
 // Fails (kInvalidArgument) when rest or weights is null, counts disagree (weights, normals, centres,
-// blend), the weights fail Validate(J), a blend factor is outside [0, 1], or kCor has no centres.
+// blend, morph targets and their weights), the weights fail Validate(J), a blend factor is outside [0, 1], or kCor has no centres.
 // `normals` is resized to 0 rows when there are no rest normals. Safe to call concurrently with
 // distinct outputs (the inputs are only read).
 Status SkinMesh(const SkinMeshInput& input, Points3d* positions, Points3d* normals);
