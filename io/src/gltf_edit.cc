@@ -466,12 +466,9 @@ class Editor {
                                             {"NORMAL", &mt.normals, &rt.normals}}) {
         if (SameDisplacements(*now, *then)) continue;
         const Points3d zero = now->rows() == 0 ? Points3d::Zero(nv, 3) : Points3d();
-        RIGSOLVE_RETURN_IF_ERROR(EncodeDisplacements(now->rows() == 0 ? zero : *now, nv, &data)
+        const MorphAttribute attribute = now == &mt.normals ? MorphAttribute::kNormals : MorphAttribute::kPositions;
+        RIGSOLVE_RETURN_IF_ERROR(EncodeDisplacements(now->rows() == 0 ? zero : *now, nv, attribute, &data)
                                      .WithContext("morph target " + std::to_string(t) + " " + name));
-        if (std::string(name) == "NORMAL") {
-          data.min.clear();
-          data.max.clear();
-        }
         targets[t][name] = SetAccessor(IntAt(targets[t], name), data);
       }
     }

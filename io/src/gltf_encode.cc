@@ -318,11 +318,17 @@ Status EncodeMorphChannel(const MorphWeightChannel& c, AccessorData* times_out, 
   return Status::Ok();
 }
 
-Status EncodeDisplacements(const Points3d& displacements, Eigen::Index num_vertices, AccessorData* out) {
+Status EncodeDisplacements(const Points3d& displacements, Eigen::Index num_vertices, MorphAttribute attribute,
+                           AccessorData* out) {
   if (displacements.rows() != num_vertices) {
     return InvalidArgument(std::to_string(displacements.rows()) + " displacements for " + std::to_string(num_vertices) + " vertices");
   }
-  return EncodePositions(displacements, out);
+  RIGSOLVE_RETURN_IF_ERROR(EncodePositions(displacements, out));
+  if (attribute == MorphAttribute::kNormals) {
+    out->min.clear();
+    out->max.clear();
+  }
+  return Status::Ok();
 }
 
 Status EncodeChannel(const AnimationChannel& c, AccessorData* times_out, AccessorData* values_out,

@@ -64,7 +64,9 @@ Status EncodeChannel(const AnimationChannel& channel, AccessorData* times, Acces
 // A morph-weight channel's key times and values (SCALAR, N per key), the same single-key rule.
 Status EncodeMorphChannel(const MorphWeightChannel& channel, AccessorData* times, AccessorData* values,
                           Interpolation* interpolation);
-// A morph target's V x 3 displacements as float VEC3 with min / max (glTF wants them for POSITION).
-Status EncodeDisplacements(const Points3d& displacements, Eigen::Index num_vertices, AccessorData* out);
+// A morph target's V x 3 displacements of `attribute` as float VEC3, with min / max for positions (glTF
+// wants them there, and only there).
+Status EncodeDisplacements(const Points3d& displacements, Eigen::Index num_vertices, MorphAttribute attribute,
+                           AccessorData* out);
 
 }  // namespace rigsolve::io_internal

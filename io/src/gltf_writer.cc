@@ -198,20 +198,19 @@ Status WritePrimitive(const MeshPrimitive& p, const Skeleton* skeleton, int infl
     const MorphTarget& target = p.morph_targets[t];
     std::map<std::string, int> attributes;
     if (target.positions.rows() != 0) {
-      RIGSOLVE_RETURN_IF_ERROR(io_internal::EncodeDisplacements(target.positions, num_vertices, &data)
+      RIGSOLVE_RETURN_IF_ERROR(io_internal::EncodeDisplacements(target.positions, num_vertices, MorphAttribute::kPositions, &data)
                                    .WithContext("morph target " + std::to_string(t) + " POSITION"));
       attributes["POSITION"] = buffer->Add(data);
     }
     if (target.normals.rows() != 0) {
-      RIGSOLVE_RETURN_IF_ERROR(io_internal::EncodeDisplacements(target.normals, num_vertices, &data)
+      RIGSOLVE_RETURN_IF_ERROR(io_internal::EncodeDisplacements(target.normals, num_vertices, MorphAttribute::kNormals, &data)
                                    .WithContext("morph target " + std::to_string(t) + " NORMAL"));
-      data.min.clear();
-      data.max.clear();
       attributes["NORMAL"] = buffer->Add(data);
     }
     // glTF wants every target to displace something: an empty one displaces positions by zero.
     if (attributes.empty()) {
-      RIGSOLVE_RETURN_IF_ERROR(io_internal::EncodeDisplacements(Points3d::Zero(num_vertices, 3), num_vertices, &data));
+      RIGSOLVE_RETURN_IF_ERROR(io_internal::EncodeDisplacements(Points3d::Zero(num_vertices, 3), num_vertices,
+                                                                MorphAttribute::kPositions, &data));
       attributes["POSITION"] = buffer->Add(data);
     }
     out->targets.push_back(std::move(attributes));

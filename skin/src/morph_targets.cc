@@ -33,24 +33,15 @@ Status ApplyMorphTargets(const Points3d& base, std::span<const MorphTarget> targ
     out->resize(0, 3);
     return Status::Ok();
   }
-  if (weights.size() != targets.size()) {
-    return InvalidArgument("morph targets: " + std::to_string(weights.size()) + " weights for " +
-                           std::to_string(targets.size()) + " targets");
-  }
+  RIGSOLVE_RETURN_IF_ERROR(ValidateMorphTargets(base.rows(), targets, weights));
   const char* what = attribute == MorphAttribute::kPositions ? "position" : "normal";
   for (size_t t = 0; t < targets.size(); ++t) {
     const Points3d& d = attribute == MorphAttribute::kPositions ? targets[t].positions : targets[t].normals;
-    if (!std::isfinite(weights[t])) return InvalidArgument("morph targets: weight " + std::to_string(t) + " is not finite");
-    if (d.rows() != 0 && d.rows() != base.rows()) {
-      return InvalidArgument("morph target " + std::to_string(t) + ": " + std::to_string(d.rows()) + " " + what +
-                             " displacements for " + std::to_string(base.rows()) + " vertices");
-    }
     if (weights[t] != 0 && !d.allFinite()) {
       return InvalidArgument("morph target " + std::to_string(t) + ": " + what + " displacements hold NaN or Inf");
     }
   }
   if (out != &base) *out = base;
-  if (base.rows() == 0) return Status::Ok();
   for (size_t t = 0; t < targets.size(); ++t) {
     const Points3d& d = attribute == MorphAttribute::kPositions ? targets[t].positions : targets[t].normals;
     if (weights[t] != 0 && d.rows() != 0) *out += weights[t] * d;
