@@ -10,5 +10,5 @@ rigsolve_add_module(fitting
     src/transform_fit.cc
     src/decompose.cc
     src/decompose_hierarchy.cc
-  PUBLIC_DEPS rigsolve::ik rigsolve::skin rigsolve::rig
-  PRIVATE_DEPS Ceres::ceres nanoflann::nanoflann Threads::Threads)
+  PUBLIC_DEPS rigsolve::ik rigsolve::skin rigsolve::rig Ceres::ceres
+  PRIVATE_DEPS nanoflann::nanoflann Threads::Threads)
