@@ -5,6 +5,10 @@ rigsolve_add_module(fitting
   SOURCES
     src/pose_fit.cc
     src/pose_fit_problem.cc
+    src/pose_fit_ceres.cc
+    src/pose_costs.cc
+    src/robust_loss.cc
+    src/fit_backend.cc
     src/weight_fit.cc
     src/weight_fit_qp.cc
     src/transform_fit.cc

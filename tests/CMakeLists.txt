@@ -152,6 +152,8 @@ rigsolve_add_test(fitting_test
   SOURCES
     fitting/pose_fit_test.cc
     fitting/pose_fit_morph_test.cc
+    fitting/pose_costs_test.cc
+    fitting/pose_backends_test.cc
     fitting/weight_fit_test.cc
     fitting/transform_fit_test.cc
     fitting/decompose_test.cc

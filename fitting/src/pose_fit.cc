@@ -6,6 +6,7 @@
 #include <cmath>
 #include <limits>
 
+#include "pose_fit_ceres.h"
 #include "pose_fit_problem.h"
 
 namespace rigsolve {
@@ -13,28 +14,9 @@ namespace rigsolve {
 using fit_internal::FrameStats;
 using fit_internal::PoseFitProblem;
 using fit_internal::Sample;
-
-Result<RobustLoss> ParseRobustLoss(const std::string& text) {
-  RobustLoss loss;
-  if (text.empty() || text == "none") return loss;
-  const size_t colon = text.find(':');
-  const std::string name = text.substr(0, colon);
-  if (name == "huber") {
-    loss.type = RobustLoss::kHuber;
-  } else if (name == "cauchy") {
-    loss.type = RobustLoss::kCauchy;
-  } else {
-    return InvalidArgument("robust loss '" + text + "': expected none, huber:SCALE or cauchy:SCALE");
-  }
-  if (colon == std::string::npos) return InvalidArgument("robust loss '" + text + "': needs a scale, e.g. " + name + ":0.01");
-  const std::string value = text.substr(colon + 1);
-  char* end = nullptr;
-  loss.scale = std::strtod(value.c_str(), &end);
-  if (value.empty() || *end != '\0' || !(loss.scale > 0) || !std::isfinite(loss.scale)) {
-    return InvalidArgument("robust loss '" + text + "': the scale must be a positive number (metres)");
-  }
-  return loss;
-}
+using fit_internal::CeresWindowResult;
+using fit_internal::CeresWindowSolver;
+using fit_internal::WindowFrame;
 
 const char* PoseFitStatusName(PoseFitStatus status) {
   switch (status) {
@@ -318,11 +300,7 @@ class WindowSolver {
       : problem_(*problem), options_(options), n_(problem->num_params()), lower_(lower), upper_(upper),
         rmse_stop_(options.rmse_tolerance * diagonal) {}
 
-  struct Frame {
-    const Points3d* y = nullptr;
-    const uint8_t* missing = nullptr;
-    const Pose* base = nullptr;
-  };
+  using Frame = WindowFrame;
 
   // x: W x n parameters (in: start, out: solution); prev: the fixed frame before the window, or null.
   PoseFitStatus Solve(std::span<const Frame> frames, const double* prev, double radius, Eigen::VectorXd* x, std::vector<FrameStats>* initial,
@@ -602,6 +580,10 @@ Status PoseFitter::Fit(std::span<const Points3d> frames, std::vector<Pose>* pose
   const int n = problem.num_params();
   const IkRig& rig = *impl_->rig;
   WindowSolver solver(&problem, options, rig.lower_bounds(), rig.upper_bounds(), impl_->diagonal);
+  const bool use_ceres = options.backend == FitBackend::kCeres || static_cast<bool>(options.user_terms);
+  report->backend = use_ceres ? FitBackend::kCeres : FitBackend::kBuiltin;
+  std::unique_ptr<CeresWindowSolver> ceres_solver;
+  if (use_ceres) ceres_solver = std::make_unique<CeresWindowSolver>(&problem, options, &impl_->character, impl_->diagonal);
   std::vector<double> prev;
   bool stopped = false;
   std::vector<Pose> out = base;
@@ -624,10 +606,17 @@ Status PoseFitter::Fit(std::span<const Points3d> frames, std::vector<Pose>* pose
       PoseFitProgress p{f0 + w - 1, f0, nf, iteration, cost};
       return options.progress(p);
     };
-    const PoseFitStatus status =
-        solver.Solve(window, prev.empty() ? nullptr : prev.data(),
-                     warm ? options.warm_start_trust_region_radius : options.initial_trust_region_radius, &x, &initial,
-                     &final_stats, &iterations, progress);
+    const double radius = warm ? options.warm_start_trust_region_radius : options.initial_trust_region_radius;
+    const double* before = prev.empty() ? nullptr : prev.data();
+    CeresWindowResult ceres_result;
+    PoseFitStatus status;
+    if (ceres_solver) {
+      RIGSOLVE_RETURN_IF_ERROR(ceres_solver->Solve(window, f0, before, radius, &x, &initial, &final_stats, progress, &ceres_result));
+      status = ceres_result.status;
+      iterations = ceres_result.iterations;
+    } else {
+      status = solver.Solve(window, before, radius, &x, &initial, &final_stats, &iterations, progress);
+    }
     if (status == PoseFitStatus::kStopped) stopped = true;
     const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - window_start).count();
     for (int i = 0; i < w; ++i) {
@@ -635,6 +624,8 @@ Status PoseFitter::Fit(std::span<const Points3d> frames, std::vector<Pose>* pose
       fr.status = status;
       fr.iterations = iterations;
       fr.time_ms = ms / w;
+      fr.ceres_termination = ceres_result.termination;
+      fr.ceres_report = ceres_result.report;
       if (!final_stats.empty() || !initial.empty()) {
         const FrameStats& st = final_stats.empty() ? initial[i] : final_stats[i];
         fr.observed = st.observed;

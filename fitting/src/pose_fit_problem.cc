@@ -53,22 +53,6 @@ Eigen::Matrix4d RightMatrix(const Eigen::Vector4d& q) {
 }
 const Eigen::Vector4d kConjugate(-1, -1, -1, 1);
 
-double Rho(const RobustLoss& loss, double s, double* derivative) {
-  const double a2 = loss.scale * loss.scale;
-  switch (loss.type) {
-    case RobustLoss::kHuber:
-      if (s <= a2) { *derivative = 1; return s; }
-      *derivative = loss.scale / std::sqrt(s);
-      return 2 * loss.scale * std::sqrt(s) - a2;
-    case RobustLoss::kCauchy:
-      *derivative = 1 / (1 + s / a2);
-      return a2 * std::log1p(s / a2);
-    case RobustLoss::kNone: break;
-  }
-  *derivative = 1;
-  return s;
-}
-
 // LBS: feature h = Σ β w (S_j r, 1); ∂p = E h for a 3x4 generator E.
 struct LbsMethod {
   using Feature = Eigen::Vector4d;
@@ -142,12 +126,7 @@ Matrix36 DqsFeature(const Matrix34& d_real, const Matrix34& d_dual, const Eigen:
 
 }  // namespace
 
-struct PoseFitProblem::Scratch {
-  Pose pose;
-  std::vector<Affine3<double>> model, skinning;
-  std::vector<JointRigidStretch<double>> split;
-  std::vector<Matrix34> gen_e;   // per parameter: model-space affine derivative
-  std::vector<Vector6d> gen_xi;  // per parameter: its rigid projection, a twist (ω, v)
+struct PoseFitProblem::Scratch : JointState {
   std::vector<std::vector<double>> chunk_acc;
   std::vector<FrameStats> chunk_stats;
   std::vector<uint8_t> chunk_ok;
@@ -298,14 +277,21 @@ Status PoseFitProblem::Init(const Skeleton& skeleton, const IkRig& rig, bool fit
   unobserved_.assign(num_params_, 0);
   for (int p = 0; p < num_params_; ++p) unobserved_[p] = slot_observed[param_slot_[p]] ? 0 : 1;
 
+  obs_slots_.clear();
+  obs_slots_begin_.assign(1, 0);
+  for (int o = 0; o < num_obs; ++o) {
+    const ObservationInfo& info = obs_[o];
+    std::vector<int> slots = info.lca >= 0 ? anc_slots_[info.lca] : std::vector<int>{};
+    for (int b = 0; b < info.num_below; ++b) slots.push_back(below_slot_[info.first_below + b]);
+    std::sort(slots.begin(), slots.end());
+    slots.erase(std::unique(slots.begin(), slots.end()), slots.end());
+    obs_slots_.insert(obs_slots_.end(), slots.begin(), slots.end());
+    obs_slots_begin_.push_back(static_cast<int>(obs_slots_.size()));
+  }
+
   scratch_ = std::make_unique<Scratch>();
   Scratch& s = *scratch_;
-  s.pose = RestPose(skeleton);
-  s.model.resize(nj);
-  s.skinning.resize(nj);
-  s.split.resize(nj);
-  s.gen_e.assign(num_params_, Matrix34::Zero());
-  s.gen_xi.assign(num_params_, Vector6d::Zero());
+  static_cast<JointState&>(s) = MakeJointState();
   // Joint pairs the normal equations can touch.
   s.pair_of.assign(static_cast<size_t>(num_slots) * num_slots, -1);
   auto activate = [&](int a, int b) {
@@ -367,8 +353,20 @@ void PoseFitProblem::ParamsToPose(const double* x, Pose* pose) const {
   }
 }
 
-void PoseFitProblem::PrepareJoints(const double* x, const Pose& base) {
-  Scratch& s = *scratch_;
+JointState PoseFitProblem::MakeJointState() const {
+  const int nj = skeleton_->num_joints();
+  JointState s;
+  s.pose = RestPose(*skeleton_);
+  s.model.resize(nj);
+  s.skinning.resize(nj);
+  s.split.resize(nj);
+  s.gen_e.assign(num_params_, Matrix34::Zero());
+  s.gen_xi.assign(num_params_, Vector6d::Zero());
+  return s;
+}
+
+void PoseFitProblem::PrepareJoints(const double* x, const Pose& base, JointState* state) const {
+  JointState& s = *state;
   s.pose.local = base.local;
   ParamsToPose(x, &s.pose);
   LocalToModel<double>(*skeleton_, s.pose.local, s.model);
@@ -532,7 +530,7 @@ void PoseFitProblem::EvaluateT(const Points3d& y, const uint8_t* missing, const 
       const Eigen::Vector3d r = f.p - y.row(o).transpose();
       const double sq = r.squaredNorm();
       double drho = 1;
-      const double rho = Rho(loss, sq, &drho);
+      const double rho = RobustRho(loss, sq, &drho);
       st.cost += 0.5 * conf * rho;
       st.sum_sq += sq;
       st.max_sq = std::max(st.max_sq, sq);
@@ -643,7 +641,7 @@ void PoseFitProblem::EvaluateT(const Points3d& y, const uint8_t* missing, const 
 
 bool PoseFitProblem::Evaluate(const double* x, const Pose& base, const Points3d& y, const uint8_t* missing,
                               const RobustLoss& loss, Eigen::MatrixXd* h, Eigen::VectorXd* g, FrameStats* stats) {
-  PrepareJoints(x, base);
+  PrepareJoints(x, base, scratch_.get());
   if (method_ == SkinningMethod::kDqs) {
     EvaluateT<DqsMethod>(y, missing, loss, h, g, stats);
   } else {
@@ -680,11 +678,51 @@ void PoseFitProblem::JacobianT(const Points3d& y, double* residuals, double* jac
 }
 
 void PoseFitProblem::Jacobian(const double* x, const Pose& base, const Points3d& y, double* residuals, double* jacobian) {
-  PrepareJoints(x, base);
+  PrepareJoints(x, base, scratch_.get());
   if (method_ == SkinningMethod::kDqs) {
     JacobianT<DqsMethod>(y, residuals, jacobian);
   } else {
     JacobianT<LbsMethod>(y, residuals, jacobian);
+  }
+}
+
+}  // namespace rigsolve::fit_internal
+
+namespace rigsolve::fit_internal {
+
+template <class M>
+void PoseFitProblem::ObservationJacobianT(int o, const JointState& s, const Eigen::Vector3d& y, double* residual,
+                                          double* const* jacobians) const {
+  const ObservationInfo& info = obs_[o];
+  Features<M> f;
+  ComputeFeatures<M>(info, samples_, infl_joint_, infl_weight_, infl_mask_, s.skinning, s.split, &f);
+  Eigen::Map<Eigen::Vector3d> r(residual);
+  r = f.p - y;
+  if (!jacobians) return;
+  const std::span<const int> slots = observation_slots(o);
+  for (size_t i = 0; i < slots.size(); ++i) {
+    if (!jacobians[i]) continue;
+    const int j = slot_joint_[slots[i]];
+    const typename M::Feature* feature = nullptr;
+    if (info.lca >= 0 && j <= info.lca && info.lca < skeleton_->subtree_end(j)) feature = &f.top;
+    for (int b = 0; b < info.num_below && !feature; ++b) {
+      if (below_joint_[info.first_below + b] == j) feature = &f.below[b];
+    }
+    const std::vector<int>& params = slot_params_[slots[i]];
+    const int size = static_cast<int>(params.size());
+    for (int k = 0; k < size; ++k) {
+      const Eigen::Vector3d d = feature ? M::Apply(*feature, s.gen_e[params[k]], s.gen_xi[params[k]]) : Eigen::Vector3d::Zero();
+      for (int r = 0; r < 3; ++r) jacobians[i][r * size + k] = d[r];
+    }
+  }
+}
+
+void PoseFitProblem::ObservationJacobian(int o, const JointState& state, const Eigen::Vector3d& y, double* residual,
+                                         double* const* jacobians) const {
+  if (method_ == SkinningMethod::kDqs) {
+    ObservationJacobianT<DqsMethod>(o, state, y, residual, jacobians);
+  } else {
+    ObservationJacobianT<LbsMethod>(o, state, y, residual, jacobians);
   }
 }
 

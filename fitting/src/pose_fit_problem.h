@@ -37,6 +37,16 @@ struct ObservationInfo {
   int first_pair = 0;    // pair slots for (below i, below j), i <= j, row by row
 };
 
+// Forward kinematics of one frame and each parameter's model-space derivative: what an observation's
+// residual and Jacobian read (PoseFitProblem::PrepareJoints writes it).
+struct JointState {
+  Pose pose;
+  std::vector<Affine3<double>> model, skinning;
+  std::vector<JointRigidStretch<double>> split;
+  std::vector<Eigen::Matrix<double, 3, 4>> gen_e;   // per parameter: model-space affine derivative
+  std::vector<Eigen::Matrix<double, 6, 1>> gen_xi;  // per parameter: its rigid projection, a twist (ω, v)
+};
+
 struct FrameStats {
   double cost = 0;      // ½ Σ c ρ(|r|²)
   double sum_sq = 0;    // Σ |r|² over observed (unweighted)
@@ -62,6 +72,25 @@ class PoseFitProblem {
   std::vector<double> PoseToParams(const Pose& pose) const;
   void ParamsToPose(const double* x, Pose* pose) const;  // pose holds the base values
 
+  // Parameter slots: one per joint with parameters, in skeleton order (PoseBlocks' blocks, same order).
+  int num_slots() const { return static_cast<int>(slot_joint_.size()); }
+  int slot_joint(int slot) const { return slot_joint_[slot]; }
+  std::span<const int> slot_params(int slot) const { return slot_params_[slot]; }
+  // The slots observation o's position depends on, ascending.
+  std::span<const int> observation_slots(int o) const {
+    return std::span<const int>(obs_slots_).subspan(obs_slots_begin_[o], obs_slots_begin_[o + 1] - obs_slots_begin_[o]);
+  }
+  double confidence(int o) const { return confidence_[o]; }
+
+  // A state sized for this problem, and the state of parameters x over `base`. Const: threads may
+  // prepare states of different frames at once.
+  JointState MakeJointState() const;
+  void PrepareJoints(const double* x, const Pose& base, JointState* state) const;
+  // Observation o's position minus y (unscaled) and, for non-null jacobians[i], its 3 x size Jacobian
+  // (row-major) with respect to slot observation_slots(o)[i]'s parameters, at `state`.
+  void ObservationJacobian(int o, const JointState& state, const Eigen::Vector3d& y, double* residual,
+                           double* const* jacobians) const;
+
   // Evaluates the frame at x over `base`. `missing` (optional, per observation) marks rows to skip.
   // With h and g non-null, also the Gauss-Newton normal equations (n x n, n-vector) of the data term.
   // Returns false when a value is not finite.
@@ -85,7 +114,8 @@ class PoseFitProblem {
     int trans_offset = -1;         // 3 parameters
     int scale_offset = -1;         // 1 parameter (log of the uniform factor)
   };
-  void PrepareJoints(const double* x, const Pose& base);  // pose, FK, generators, DQS split
+  template <class M> void ObservationJacobianT(int o, const JointState& state, const Eigen::Vector3d& y,
+                                               double* residual, double* const* jacobians) const;
   template <class M> void EvaluateT(const Points3d& y, const uint8_t* missing, const RobustLoss& loss,
                                     Eigen::MatrixXd* h, Eigen::VectorXd* g, FrameStats* stats);
   template <class M> void JacobianT(const Points3d& y, double* residuals, double* jacobian);
@@ -116,6 +146,7 @@ class PoseFitProblem {
   std::vector<std::pair<int, int>> pair_key_;    // pair slot -> (slot i, slot j), i <= j
   std::vector<std::vector<int>> anc_slots_;      // joint -> slots of its parameterised ancestors-or-self
   std::vector<uint8_t> top_used_;                // joint -> some observation has it as lca
+  std::vector<int> obs_slots_, obs_slots_begin_;  // per observation: the slots its position depends on
   int num_chunks_ = 1;
   std::unique_ptr<ThreadPool> pool_;
   std::unique_ptr<Scratch> scratch_;

@@ -903,9 +903,11 @@ class PoseFitFrameReport:
     cost: float
     iterations: int
     time_ms: float
+    ceres_termination: str
+    ceres_report: str
 
 class PoseFitReport:
-    """Per frame: frames and (F,) arrays; overall: status, message, time_ms, diagonal (metres)."""
+    """Per frame: frames and (F,) arrays; overall: status, message, time_ms, diagonal (metres), backend."""
 
     @property
     def frames(self) -> list[PoseFitFrameReport]: ...
@@ -917,6 +919,8 @@ class PoseFitReport:
     def time_ms(self) -> float: ...
     @property
     def diagonal(self) -> float: ...
+    @property
+    def backend(self) -> Literal["builtin", "ceres"]: ...
     @property
     def max_rmse_relative(self) -> float: ...
     @property
@@ -941,6 +945,7 @@ _Progress = Callable[[PoseFitProgress], bool | None]
 class _PoseFitOptions(TypedDict, total=False):
     method: Literal["lbs", "dqs"]
     loss: str
+    backend: Literal["builtin", "ceres"]
     fit_translations: bool
     fit_scale: bool
     nan_is_missing: bool
@@ -970,6 +975,7 @@ class PoseFitter:
         *,
         method: Literal["lbs", "dqs"] = "lbs",
         loss: str = "none",
+        backend: Literal["builtin", "ceres"] = "builtin",
         fit_translations: bool = False,
         fit_scale: bool = False,
         nan_is_missing: bool = False,

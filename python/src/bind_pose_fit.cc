@@ -27,7 +27,7 @@ namespace {
 std::string LossName(const RobustLoss& loss) {
   if (loss.type == RobustLoss::kNone) return "none";
   char buf[64];
-  std::snprintf(buf, sizeof buf, "%s:%.17g", loss.type == RobustLoss::kHuber ? "huber" : "cauchy", loss.scale);
+  std::snprintf(buf, sizeof buf, "%s:%.17g", RobustLossName(loss.type), loss.scale);
   return buf;
 }
 
@@ -38,12 +38,14 @@ const OptionTable<PoseFitOptions>& FitTable() {
           .AddEnum("method", &O::method, {{"lbs", SkinningMethod::kLbs}, {"dqs", SkinningMethod::kDqs}},
                    "the skinning the observations are explained by")
           .AddCustom(
-              "loss", "str: 'none', 'huber:SCALE' or 'cauchy:SCALE' (metres)",
+              "loss", "str: 'none' or 'NAME:SCALE', NAME huber, cauchy, soft_l1, arctan or tukey (SCALE in metres)",
               [](O& o, py::handle v) {
                 if (!py::isinstance<py::str>(v)) throw py::type_error("loss: expected a str such as 'huber:0.01'");
                 o.loss = ValueOrThrow(ParseRobustLoss(v.cast<std::string>()));
               },
               [](const O& o) -> py::object { return py::str(LossName(o.loss)); }, "robust loss on each observation")
+          .AddEnum("backend", &O::backend, {{"builtin", FitBackend::kBuiltin}, {"ceres", FitBackend::kCeres}},
+                   "the solver: 'builtin' (rigsolve's Levenberg-Marquardt, faster) or 'ceres' (a ceres::Problem)")
           .Add("fit_translations", &O::fit_translations, "a local translation per free joint (metres)")
           .Add("fit_scale", &O::fit_scale, "a uniform scale per free joint")
           .Add("nan_is_missing", &O::nan_is_missing, "mesh fits: NaN rows of a frame are missing observations")
@@ -337,7 +339,8 @@ to the skin (Marker.on_surface), moving with it. Immutable.
 One frame of a PoseFitReport. status: 'converged', 'budget_exhausted', 'stopped' or 'failed';
 observed: observations used; rmse, max_error: metres over the observed, unweighted; rmse_relative,
 max_error_relative: divided by the rest mesh's bounding-box diagonal; initial_rmse: before fitting;
-cost: final data cost; iterations: of its window; time_ms: its window's, per frame.
+cost: final data cost; iterations: of its window; time_ms: its window's, per frame; on the ceres
+backend ceres_termination and ceres_report (Ceres' BriefReport) of its window.
 )doc")
       .def_property_readonly("status", [](const PoseFitFrameReport& f) { return std::string(PoseFitStatusName(f.status)); })
       .def_readonly("observed", &PoseFitFrameReport::observed)
@@ -349,6 +352,10 @@ cost: final data cost; iterations: of its window; time_ms: its window's, per fra
       .def_readonly("cost", &PoseFitFrameReport::cost)
       .def_readonly("iterations", &PoseFitFrameReport::iterations)
       .def_readonly("time_ms", &PoseFitFrameReport::time_ms)
+      .def_readonly("ceres_termination", &PoseFitFrameReport::ceres_termination,
+                    "Ceres' termination type of its window ('CONVERGENCE', ...); '' on the builtin backend")
+      .def_readonly("ceres_report", &PoseFitFrameReport::ceres_report,
+                    "Ceres' Solver::Summary::BriefReport() of its window; '' on the builtin backend")
       .def("__repr__", [](const PoseFitFrameReport& f) {
         char buf[128];
         std::snprintf(buf, sizeof buf, "PoseFitFrameReport('%s', rmse=%.3g, iterations=%d)", PoseFitStatusName(f.status),
@@ -361,13 +368,15 @@ What PoseFitter.fit achieved. Per frame: frames (list[PoseFitFrameReport]) and t
 (F,) arrays: frame_status (list[str]), rmse, max_error (metres), rmse_relative, max_error_relative
 (of the rest mesh's bounding-box diagonal), initial_rmse, iterations (int32), frame_time_ms. Overall:
 status (the worst frame's; 'stopped' when the callback stopped the fit), message, time_ms, diagonal
-(metres), max_rmse_relative.
+(metres), max_rmse_relative, backend ('builtin' or 'ceres').
 )doc")
       .def_readonly("frames", &PoseFitReport::frames)
       .def_property_readonly("status", [](const PoseFitReport& r) { return std::string(PoseFitStatusName(r.status)); })
       .def_readonly("message", &PoseFitReport::message)
       .def_readonly("time_ms", &PoseFitReport::time_ms)
       .def_readonly("diagonal", &PoseFitReport::diagonal)
+      .def_property_readonly("backend", [](const PoseFitReport& r) { return std::string(FitBackendName(r.backend)); },
+                             "the solver that ran: 'builtin' or 'ceres'")
       .def_property_readonly("max_rmse_relative", &PoseFitReport::max_rmse_relative)
       .def_property_readonly("frame_status",
                              [](const PoseFitReport& r) {

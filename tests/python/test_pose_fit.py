@@ -243,3 +243,37 @@ def test_input_errors(rigged):
         fitter.fit([bad])
     with pytest.raises(ValueError):
         fitter.fit([rest], poses=[skeleton.rest_pose(), skeleton.rest_pose()])
+
+
+@pytest.mark.parametrize("method", ["lbs", "dqs"])
+def test_backends_agree_and_ceres_reports_its_summary(rng, rigged, method):
+    skeleton, rest, idx, w = rigged
+    truth = [known_pose(rng, skeleton) for _ in range(2)]
+    frames = np.stack([skinned(method, skeleton, p, rest, idx, w) for p in truth])
+    fits = {}
+    for backend in ("builtin", "ceres"):
+        fitter = rigsolve.PoseFitter(skeleton, rest, idx, w, method=method, backend=backend, max_iterations=200)
+        poses, report = fitter.fit(frames)
+        assert report.backend == backend and report.status == "converged", report.message
+        assert report.rmse.max() < 1e-7
+        fits[backend] = (poses, report)
+    for a, b in zip(fits["builtin"][0], fits["ceres"][0]):
+        dots = np.abs(np.sum(np.asarray(a.rotations) * np.asarray(b.rotations), axis=1))
+        assert np.all(2 * np.arccos(np.clip(dots, -1, 1)) < 1e-6)
+    frame = fits["ceres"][1].frames[0]
+    assert frame.ceres_termination in ("CONVERGENCE", "USER_SUCCESS")
+    assert "Ceres Solver Report" in frame.ceres_report
+    assert fits["builtin"][1].frames[0].ceres_report == ""
+
+
+def test_backend_and_ceres_losses_are_checked(rng, rigged):
+    skeleton, rest, idx, w = rigged
+    assert rigsolve.default_options("pose_fit")["backend"] == "builtin"
+    frames = random_frames(rng, rigged, 1)
+    frames[0, ::7] += 0.5  # outliers
+    for loss in ("soft_l1:0.01", "arctan:0.01", "tukey:0.01"):
+        fitted = [rigsolve.PoseFitter(skeleton, rest, idx, w, backend=b, loss=loss, max_iterations=200).fit(frames)[1]
+                  for b in ("builtin", "ceres")]
+        assert abs(fitted[1].rmse[0] - fitted[0].rmse[0]) <= 0.01 * fitted[0].rmse[0], loss
+    with pytest.raises(ValueError, match="builtin"):
+        rigsolve.PoseFitter(skeleton, rest, idx, w, backend="lm")

@@ -93,6 +93,24 @@ def main():
         if method == "lbs":
             check("lbs report rmse tiny", max(fr["rmse_relative"] for fr in r["frames"]) < 1e-6, str(r["frames"][0]))
 
+    # The Ceres backend: the same frames back, its termination in the report, any Ceres loss.
+    fitted = os.path.join(a.out, "fit_ceres.glb")
+    report = os.path.join(a.out, "fit_ceres.json")
+    rc, out, err = run([rs, "fit-pose", model, "--frames", pattern, "--fps", "8", "--fit-translations",
+                        "--backend", "ceres", "-o", fitted, "--report", report])
+    check("fit-pose --backend ceres exits 0", rc == 0, err)
+    check("fit-pose --backend ceres says so", "(ceres)" in out and ", ceres " in out, out)
+    if rc == 0:
+        round_trip("fit-pose --backend ceres", fitted, 1e-6)
+        with open(report) as f:
+            r = json.load(f)
+        check("ceres report names the backend and Ceres' termination",
+              r["backend"] == "ceres" and all(fr["ceres_termination"] in ("CONVERGENCE", "USER_SUCCESS") for fr in r["frames"])
+              and "Ceres Solver Report" in r["frames"][0]["ceres_report"], str(r["frames"][0]))
+    rc, out, err = run([rs, "fit-pose", model, "--frames", pattern, "--fps", "8", "--backend", "ceres",
+                        "--robust", "tukey:0.02", "-o", os.path.join(a.out, "tukey.glb")])
+    check("fit-pose --backend ceres --robust tukey:0.02", rc == 0, err)
+
     # Rotations only: the walk's constant translation offsets (a few mm) remain, and are reported.
     rc, out, err = run([rs, "fit-pose", model, "--frames", pattern, "--fps", "8", "-o", os.path.join(a.out, "rot.glb"),
                         "--robust", "huber:0.01", "--window", "3", "--smoothness", "1e-8"])
@@ -136,6 +154,9 @@ def main():
     fails("output must be .glb", [model, "--frames", pattern, "-o", os.path.join(a.out, "x.obj")], "must end in .glb")
     fails("bad robust loss", [model, "--frames", pattern, "--robust", "l1", "-o", os.path.join(a.out, "x.glb")],
           "robust loss 'l1'")
+    rc, out, err = run([rs, "fit-pose", model, "--frames", pattern, "--backend", "lm", "-o", os.path.join(a.out, "x.glb")])
+    check("an unknown backend is a usage error naming both", rc == 2 and "--backend" in err and "builtin" in err
+          and "ceres" in err, f"rc {rc}, stderr {err!r}")
     bad_markers = os.path.join(a.out, "bad_markers.csv")
     with open(bad_markers, "w") as f:
         f.write("name,attach,target,x,y,z\nm0,joint,no_such_joint,0,0,0\n")

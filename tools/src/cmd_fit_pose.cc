@@ -1,5 +1,5 @@
 // rigsolve fit-pose MODEL.glb --frames 'DIR/*.obj' [--method lbs|dqs] [--fps 30] [--window N]
-//   [--smoothness W] [--rest-weight W] [--robust huber:0.01] [--rig RIG.json] [--fit-translations]
+//   [--smoothness W] [--rest-weight W] [--robust huber:0.01] [--backend builtin|ceres] [--rig RIG.json] [--fit-translations]
 //   [--fit-scale] -o OUT.glb [--report R.json]
 // rigsolve fit-pose MODEL.glb --markers M.csv --frames O.csv ... (motion-capture markers)
 //
@@ -120,7 +120,8 @@ nlohmann::json FrameJson(const PoseFitFrameReport& f, const std::string& source)
   return {{"source", source}, {"status", PoseFitStatusName(f.status)}, {"observed", f.observed},
           {"rmse", f.rmse}, {"max_error", f.max_error}, {"rmse_relative", f.rmse_relative},
           {"max_error_relative", f.max_error_relative}, {"initial_rmse", f.initial_rmse},
-          {"iterations", f.iterations}, {"time_ms", f.time_ms}};
+          {"iterations", f.iterations}, {"time_ms", f.time_ms}, {"ceres_termination", f.ceres_termination},
+          {"ceres_report", f.ceres_report}};
 }
 
 }  // namespace
@@ -162,6 +163,7 @@ int RunFitPose(const FitPoseOptions& options) {
   PoseFitOptions fit;
   fit.method = options.method == "dqs" ? SkinningMethod::kDqs : SkinningMethod::kLbs;
   fit.loss = *loss;
+  fit.backend = *ParseFitBackend(options.backend);  // CLI11 checked the spelling
   fit.window = options.window;
   fit.smoothness_weight = options.smoothness;
   fit.rest_weight = options.rest_weight;
@@ -193,11 +195,12 @@ int RunFitPose(const FitPoseOptions& options) {
 
   for (int f = 0; f < nf; ++f) {
     const PoseFitFrameReport& r = report.frames[f];
-    std::printf("frame %d: %s, rmse %.3g (%.3g of the diagonal), max %.3g, %d iterations, %.2f ms\n", f,
-                PoseFitStatusName(r.status), r.rmse, r.rmse_relative, r.max_error, r.iterations, r.time_ms);
+    std::printf("frame %d: %s, rmse %.3g (%.3g of the diagonal), max %.3g, %d iterations, %.2f ms%s%s\n", f,
+                PoseFitStatusName(r.status), r.rmse, r.rmse_relative, r.max_error, r.iterations, r.time_ms,
+                r.ceres_termination.empty() ? "" : ", ceres ", r.ceres_termination.c_str());
   }
-  std::printf("fit-pose: %d frames, %s, worst rmse %.3g of the diagonal, %.1f ms\n", nf, PoseFitStatusName(report.status),
-              report.max_rmse_relative(), report.time_ms);
+  std::printf("fit-pose: %d frames, %s, worst rmse %.3g of the diagonal, %.1f ms (%s)\n", nf, PoseFitStatusName(report.status),
+              report.max_rmse_relative(), report.time_ms, FitBackendName(report.backend));
   if (report.status == PoseFitStatus::kFailed) return Fail(options.file + ": " + report.message);
   if (!report.message.empty()) Warn(report.message);
 
@@ -217,6 +220,7 @@ int RunFitPose(const FitPoseOptions& options) {
   }
   if (!options.report.empty()) {
     nlohmann::json json = {{"model", options.file}, {"method", options.method}, {"robust", options.robust},
+                           {"backend", FitBackendName(report.backend)},
                            {"window", options.window}, {"fps", options.fps}, {"status", PoseFitStatusName(report.status)},
                            {"message", report.message}, {"time_ms", report.time_ms}, {"diagonal", report.diagonal},
                            {"observations", fitter->num_observations()}, {"parameters_per_frame", fitter->num_params()}};

@@ -68,7 +68,8 @@ struct FitPoseOptions {
   int window = 1;
   double smoothness = 0;
   double rest_weight = 0;
-  std::string robust = "none";      // none | huber:S | cauchy:S (metres)
+  std::string robust = "none";      // none | NAME:S, NAME huber, cauchy, soft_l1, arctan, tukey (metres)
+  std::string backend = "builtin";  // builtin | ceres
   std::string rig;                  // optional RIG.json (joint models and limits)
   bool fit_translations = false;    // a local translation per free joint too
   bool fit_scale = false;           // a uniform scale per free joint too

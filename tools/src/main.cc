@@ -133,7 +133,12 @@ int main(int argc, char** argv) {
       ->check(NonNegative())->capture_default_str();
   fit_pose_cmd->add_option("--rest-weight", fit_pose.rest_weight, "Weight pulling parameters towards the rest pose")
       ->check(NonNegative())->capture_default_str();
-  fit_pose_cmd->add_option("--robust", fit_pose.robust, "none, huber:SCALE or cauchy:SCALE (metres)")->capture_default_str();
+  fit_pose_cmd->add_option("--robust", fit_pose.robust,
+                           "none, or NAME:SCALE with NAME huber, cauchy, soft_l1, arctan or tukey (SCALE in metres)")
+      ->capture_default_str();
+  fit_pose_cmd->add_option("--backend", fit_pose.backend,
+                           "builtin: rigsolve's Levenberg-Marquardt (faster, measured); ceres: a ceres::Problem over the same residuals")
+      ->check(CLI::IsMember({"builtin", "ceres"}))->capture_default_str();
   fit_pose_cmd->add_option("--rig", fit_pose.rig, "IK rig description RIG.json: joint models and limits (docs/ik-rig.md)");
   fit_pose_cmd->add_flag("--fit-translations", fit_pose.fit_translations, "Also fit each free joint's local translation");
   fit_pose_cmd->add_flag("--fit-scale", fit_pose.fit_scale, "Also fit each free joint's uniform scale");

@@ -49,10 +49,14 @@
 
 #include <functional>
 #include <memory>
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
 
+#include "rigsolve/fitting/fit_backend.h"
+#include "rigsolve/fitting/pose_costs.h"
+#include "rigsolve/fitting/robust_loss.h"
 #include "rigsolve/ik/ik_rig.h"
 #include "rigsolve/rig/pose.h"
 #include "rigsolve/rig/skeleton.h"
@@ -76,14 +80,6 @@ struct FitCharacter {
   std::span<const double> morph_weights = {};
 };
 
-struct RobustLoss {
-  enum Type { kNone, kHuber, kCauchy };
-  Type type = kNone;
-  double scale = 0;  // metres, > 0 for Huber and Cauchy
-};
-// "none", "huber:0.01", "cauchy:0.02" (scale in metres).
-Result<RobustLoss> ParseRobustLoss(const std::string& text);
-
 // A marker: a point attached to a joint (offset in its frame) or to the skin (a vertex, or a barycentric
 // point of up to three vertices), moving with it.
 struct Marker {
@@ -105,6 +101,32 @@ struct PoseFitProgress {
 };
 // Called after every iteration; return false to stop (the fit ends with kStopped, poses so far kept).
 using PoseFitProgressCallback = std::function<bool(const PoseFitProgress&)>;
+
+// What a user term sees: the ceres::Problem of one window of frames, built by the fitter, and the
+// parameter blocks of each of its frames (PoseBlocks' layout: one block per joint with parameters).
+// Blocks that no observation constrains are held constant, as the built-in solver holds them; a term
+// that constrains one may call problem->SetParameterBlockVariable on it. Terms may add residual blocks
+// (the problem owns their cost and loss functions, as Ceres' default options do) and bounds; they must
+// not remove the fitter's blocks. Costs add to the fit's: ½ Σ ρ(|r|²) per residual block.
+struct PoseFitTermContext {
+  ceres::Problem* problem = nullptr;
+  const PoseBlocks* blocks = nullptr;       // the grouping of each frame's parameters
+  const FitCharacter* character = nullptr;  // as fitted: its rest mesh with the morph applied
+  SkinningMethod method = SkinningMethod::kLbs;
+  int first_frame = 0;                      // index, in Fit's frames, of the window's first frame
+  int num_frames = 0;                       // frames in this window
+  // Frame f's (0 <= f < num_frames) block of joint j, or null when the joint has no parameters.
+  double* block(int f, int joint) const;
+  // The blocks `point` reads, for frame f, in its order (point built on *blocks).
+  std::vector<double*> BlocksFor(const SkinnedPoint& point, int f) const;
+  // The pose frame f starts from: joints without parameters keep its values (SkinnedPoint's base).
+  const Pose& base(int f) const { return *bases[f]; }
+
+  std::vector<std::vector<std::vector<double>>>* storage = nullptr;  // [frame][block] values
+  std::vector<const Pose*> bases;
+};
+// Adds terms to the window's problem; a non-OK status ends Fit with that status (poses untouched).
+using PoseFitUserTerms = std::function<Status(const PoseFitTermContext&)>;
 
 struct PoseFitOptions {
   SkinningMethod method = SkinningMethod::kLbs;  // kLbs or kDqs
@@ -141,6 +163,19 @@ struct PoseFitOptions {
   int threads = 1;  // >= 1
   PoseFitProgressCallback progress;
 
+  // kBuiltin (the default: measured faster on every row of docs/benchmarks.md "Backends side by side")
+  // or kCeres: a ceres::Problem per window with one parameter block per joint and frame (PoseBlocks),
+  // one residual block per observation and frame (analytic Jacobians, the same derivatives as the
+  // built-in solver; the loss and confidence through ceres::ScaledLoss), NormalPrior rest terms and
+  // block-difference smoothness terms, solved by Ceres' Levenberg-Marquardt with the limits as bounds.
+  // The same tolerances, iteration budget and trust-region radii apply. With user_terms the fit runs on
+  // Ceres whatever this says (PoseFitReport::backend tells).
+  FitBackend backend = FitBackend::kBuiltin;
+  // Ceres' linear solver; unset: DENSE_NORMAL_CHOLESKY for one frame, SPARSE_NORMAL_CHOLESKY for windows.
+  std::optional<ceres::LinearSolverType> ceres_linear_solver;
+  // Extra residuals (feet on the floor, symmetry, a learned prior), called once per window.
+  PoseFitUserTerms user_terms;
+
   Status Validate() const;  // kInvalidArgument naming the field
 };
 
@@ -161,6 +196,9 @@ struct PoseFitFrameReport {
   double cost = 0;                 // final cost of the frame's data term (with the loss and confidences)
   int iterations = 0;              // of its window
   double time_ms = 0;              // its window's, divided by the window's frames
+  // On Ceres: its window's ceres::TerminationType name ("CONVERGENCE", "NO_CONVERGENCE", "USER_SUCCESS"
+  // for rmse_tolerance, ...) and Solver::Summary::BriefReport(); empty on the built-in solver.
+  std::string ceres_termination, ceres_report;
 };
 
 struct PoseFitReport {
@@ -169,6 +207,7 @@ struct PoseFitReport {
   std::string message;
   double time_ms = 0;
   double diagonal = 0;  // the rest mesh's bounding-box diagonal
+  FitBackend backend = FitBackend::kBuiltin;  // the solver that ran
   double max_rmse_relative() const;
 };
 
