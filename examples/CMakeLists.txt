@@ -36,3 +36,15 @@ if(RIGSOLVE_BUILD_TESTS)
     COMMAND decompose_sequence --demo ${RIGSOLVE_TEST_OUTPUT}/examples/decompose_sequence)
   set_tests_properties(example_decompose_sequence PROPERTIES FIXTURES_REQUIRED glb_output LABELS example)
 endif()
+
+# A user term in a pose fit (issue 20): CesiumMan's walk with its feet missing, fitted with and without a
+# "planted feet on the floor" residual written in the example; fails when the feet do not drift without
+# it, leave the floor by more than 1 mm with it, or the observed RMSE changes by 10 % or more.
+add_executable(ceres_custom_term ceres_custom_term.cc)
+target_link_libraries(ceres_custom_term PRIVATE rigsolve::fitting rigsolve::io rigsolve::skin)
+if(RIGSOLVE_BUILD_TESTS)
+  set(RIGSOLVE_GLTF_SAMPLES "${PROJECT_SOURCE_DIR}/../shared/data/gltf" CACHE PATH "glTF sample assets")
+  add_test(NAME example_ceres_custom_term
+    COMMAND ceres_custom_term ${RIGSOLVE_GLTF_SAMPLES}/CesiumMan/glTF-Binary/CesiumMan.glb)
+  set_tests_properties(example_ceres_custom_term PROPERTIES SKIP_RETURN_CODE 77 LABELS example)
+endif()
