@@ -169,6 +169,58 @@ inline void EffectorFrame(const IkRig& rig, const Pose& pose, int e, Eigen::Vect
   *q = Eigen::Quaterniond(Eigen::Matrix3d(model[eff.joint].linear().colwise().normalized())).normalized();
 }
 
+// A branching rig with every joint model and a translating root, for the Jacobian and cost tests:
+// root(ball, translates) -> spine(euler) -> shoulder(swing_twist) -> elbow(hinge) -> wrist(ball) -> hand
+//                        -> hip(euler ZXZ) -> knee(hinge) -> foot
+inline std::unique_ptr<IkChain> BranchRig(bool non_unit_scale = false) {
+  std::mt19937 rng(21);
+  std::normal_distribution<double> g(0, 1);
+  auto rot = [&] { return Eigen::Quaterniond(g(rng), g(rng), g(rng), g(rng)).normalized(); };
+  RawSkeleton raw;
+  raw.joints = {Joint("root", kNoParent, Eigen::Vector3d(0.1, 1.0, -0.2), rot()),
+                Joint("spine", 0, Eigen::Vector3d(0, 0.3, 0.02), rot()),
+                Joint("shoulder", 1, Eigen::Vector3d(0.2, 0.25, 0), rot()),
+                Joint("elbow", 2, Eigen::Vector3d(0.3, 0.01, 0.02), rot()),
+                Joint("wrist", 3, Eigen::Vector3d(0.25, 0, -0.01), rot()),
+                Joint("hand", 4, Eigen::Vector3d(0.08, 0.01, 0), rot()),
+                Joint("hip", 0, Eigen::Vector3d(0.1, -0.1, 0), rot()),
+                Joint("knee", 6, Eigen::Vector3d(0, -0.45, 0.03), rot()),
+                Joint("foot", 7, Eigen::Vector3d(0, -0.42, -0.02), rot())};
+  if (non_unit_scale) raw.joints[0].rest_local.scale = Eigen::Vector3d::Constant(0.01);  // uniform, like a cm armature
+  std::vector<JointModel> m = {JointModel::Ball(),
+                               JointModel::Euler("XYZ", Eigen::Vector3d(-40, -50, -30) * kDeg, Eigen::Vector3d(40, 50, 30) * kDeg),
+                               JointModel::SwingTwist(Eigen::Vector3d(1, 0.2, 0), -80 * kDeg, 60 * kDeg, 70 * kDeg, 40 * kDeg),
+                               JointModel::Hinge(Eigen::Vector3d(0, 0, 1), -10 * kDeg, 140 * kDeg),
+                               JointModel::Ball(),
+                               JointModel::Locked(),
+                               JointModel::Euler("ZXZ", Eigen::Vector3d(-60, 10, -45) * kDeg, Eigen::Vector3d(60, 100, 45) * kDeg),
+                               JointModel::Hinge(Eigen::Vector3d(1, 0, 0), 0, 150 * kDeg),
+                               JointModel::Locked()};
+  return MakeChain("branch", raw, m,
+                   {{"hand", 5, Eigen::Vector3d(0.05, 0.02, -0.01)},
+                    {"wrist", 4, Eigen::Vector3d::Zero()},
+                    {"foot", 8, Eigen::Vector3d(0, 0, 0.1)}},
+                   true, 0);
+}
+
+// Targets of every type on the branch rig, with values from `goal` perturbed so residuals are non-zero.
+inline std::vector<IkTarget> EveryTarget(const IkRig& rig, const Pose& goal, std::mt19937& rng) {
+  const int hand = rig.FindEffector("hand"), wrist = rig.FindEffector("wrist"), foot = rig.FindEffector("foot");
+  Eigen::Vector3d p;
+  Eigen::Quaterniond q;
+  EffectorFrame(rig, goal, hand, &p, &q);
+  std::normal_distribution<double> g(0, 0.1);
+  auto jitter = [&](const Eigen::Vector3d& v) { return Eigen::Vector3d(v + Eigen::Vector3d(g(rng), g(rng), g(rng))); };
+  const Eigen::Quaterniond dq(Eigen::AngleAxisd(0.3, Eigen::Vector3d(1, 2, 3).normalized()));
+  std::vector<IkTarget> t = {IkTarget::Position(hand, jitter(p), 0.7), IkTarget::Orientation(wrist, dq * q, 2.0),
+                             IkTarget::Pose(foot, jitter(p), q * dq, 1.5), IkTarget::Aim(wrist, Eigen::Vector3d(0, 1, 0), jitter(p + Eigen::Vector3d(1, 0, 0))),
+                             IkTarget::Aim(hand, Eigen::Vector3d(1, 0, 1).normalized(), jitter(p + Eigen::Vector3d(0, 0, 1)), 0.5),
+                             IkTarget::Pole(foot, jitter(Eigen::Vector3d(0.3, 0.5, 1.0)))};
+  t[4].up = Eigen::Vector3d(0, 1, 0);
+  t[4].pole = jitter(Eigen::Vector3d(0, 3, 0));
+  return t;
+}
+
 // Target kinds the convergence protocol uses.
 enum class ProtocolTargets { kPose, kPosition };
 

@@ -23,57 +23,6 @@ using Eigen::Vector3d;
 using testing::kDeg;
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
-// A branching rig with every joint model and a translating root, for Jacobian tests:
-// root(ball, translates) -> spine(euler) -> shoulder(swing_twist) -> elbow(hinge) -> wrist(ball) -> hand
-//                        -> hip(euler ZXZ) -> knee(hinge) -> foot
-std::unique_ptr<testing::IkChain> BranchRig(bool non_unit_scale = false) {
-  std::mt19937 rng(21);
-  std::normal_distribution<double> g(0, 1);
-  auto rot = [&] { return Quaterniond(g(rng), g(rng), g(rng), g(rng)).normalized(); };
-  RawSkeleton raw;
-  raw.joints = {testing::Joint("root", kNoParent, Vector3d(0.1, 1.0, -0.2), rot()),
-                testing::Joint("spine", 0, Vector3d(0, 0.3, 0.02), rot()),
-                testing::Joint("shoulder", 1, Vector3d(0.2, 0.25, 0), rot()),
-                testing::Joint("elbow", 2, Vector3d(0.3, 0.01, 0.02), rot()),
-                testing::Joint("wrist", 3, Vector3d(0.25, 0, -0.01), rot()),
-                testing::Joint("hand", 4, Vector3d(0.08, 0.01, 0), rot()),
-                testing::Joint("hip", 0, Vector3d(0.1, -0.1, 0), rot()),
-                testing::Joint("knee", 6, Vector3d(0, -0.45, 0.03), rot()),
-                testing::Joint("foot", 7, Vector3d(0, -0.42, -0.02), rot())};
-  if (non_unit_scale) raw.joints[0].rest_local.scale = Vector3d::Constant(0.01);  // uniform, like a cm armature
-  std::vector<JointModel> m = {JointModel::Ball(),
-                               JointModel::Euler("XYZ", Vector3d(-40, -50, -30) * kDeg, Vector3d(40, 50, 30) * kDeg),
-                               JointModel::SwingTwist(Vector3d(1, 0.2, 0), -80 * kDeg, 60 * kDeg, 70 * kDeg, 40 * kDeg),
-                               JointModel::Hinge(Vector3d(0, 0, 1), -10 * kDeg, 140 * kDeg),
-                               JointModel::Ball(),
-                               JointModel::Locked(),
-                               JointModel::Euler("ZXZ", Vector3d(-60, 10, -45) * kDeg, Vector3d(60, 100, 45) * kDeg),
-                               JointModel::Hinge(Vector3d(1, 0, 0), 0, 150 * kDeg),
-                               JointModel::Locked()};
-  auto c = testing::MakeChain("branch", raw, m,
-                              {{"hand", 5, Vector3d(0.05, 0.02, -0.01)}, {"wrist", 4, Vector3d::Zero()}, {"foot", 8, Vector3d(0, 0, 0.1)}},
-                              true, 0);
-  return c;
-}
-
-// Targets of every type on the branch rig, with values from `goal` perturbed so residuals are non-zero.
-std::vector<IkTarget> EveryTarget(const IkRig& rig, const Pose& goal, std::mt19937& rng) {
-  const int hand = rig.FindEffector("hand"), wrist = rig.FindEffector("wrist"), foot = rig.FindEffector("foot");
-  Vector3d p;
-  Quaterniond q;
-  testing::EffectorFrame(rig, goal, hand, &p, &q);
-  std::normal_distribution<double> g(0, 0.1);
-  auto jitter = [&](const Vector3d& v) { return Vector3d(v + Vector3d(g(rng), g(rng), g(rng))); };
-  const Quaterniond dq(Eigen::AngleAxisd(0.3, Vector3d(1, 2, 3).normalized()));
-  std::vector<IkTarget> t = {IkTarget::Position(hand, jitter(p), 0.7), IkTarget::Orientation(wrist, dq * q, 2.0),
-                             IkTarget::Pose(foot, jitter(p), q * dq, 1.5), IkTarget::Aim(wrist, Vector3d(0, 1, 0), jitter(p + Vector3d(1, 0, 0))),
-                             IkTarget::Aim(hand, Vector3d(1, 0, 1).normalized(), jitter(p + Vector3d(0, 0, 1)), 0.5),
-                             IkTarget::Pole(foot, jitter(Vector3d(0.3, 0.5, 1.0)))};
-  t[4].up = Vector3d(0, 1, 0);
-  t[4].pole = jitter(Vector3d(0, 3, 0));
-  return t;
-}
-
 // ---------------------------------------------------------------------------------------------------
 
 TEST(IkSolverValidity, Options) {
@@ -171,7 +120,7 @@ void CheckJacobian(const testing::IkChain& c, uint32_t seed) {
   const IkRig& rig = *c.rig;
   std::mt19937 rng(seed);
   const Pose goal = testing::PoseOf(rig, testing::RandomParamsWithinLimits(rig, rng));
-  const std::vector<IkTarget> targets = EveryTarget(rig, goal, rng);
+  const std::vector<IkTarget> targets = testing::EveryTarget(rig, goal, rng);
   Result<IkSolver> solver = IkSolver::Create(rig, targets);
   ASSERT_TRUE(solver.ok()) << solver.status().message();
   const int n = rig.num_params(), m = solver->num_residuals();
@@ -206,14 +155,14 @@ void CheckJacobian(const testing::IkChain& c, uint32_t seed) {
   }
 }
 
-TEST(IkSolverJacobian, EveryTargetAndJointModelAgainstFiniteDifferences) { CheckJacobian(*BranchRig(), 1); }
-TEST(IkSolverJacobian, UniformNonUnitScale) { CheckJacobian(*BranchRig(true), 2); }
+TEST(IkSolverJacobian, EveryTargetAndJointModelAgainstFiniteDifferences) { CheckJacobian(*testing::BranchRig(), 1); }
+TEST(IkSolverJacobian, UniformNonUnitScale) { CheckJacobian(*testing::BranchRig(true), 2); }
 
 TEST(IkSolverJacobian, RegularizationDoesNotEnterResiduals) {
-  auto c = BranchRig();
+  auto c = testing::BranchRig();
   std::mt19937 rng(4);
   const Pose goal = testing::PoseOf(*c->rig, testing::RandomParamsWithinLimits(*c->rig, rng));
-  const std::vector<IkTarget> targets = EveryTarget(*c->rig, goal, rng);
+  const std::vector<IkTarget> targets = testing::EveryTarget(*c->rig, goal, rng);
   IkSolverOptions o;
   o.rest_weight = 1;
   Result<IkSolver> a = IkSolver::Create(*c->rig, targets), b = IkSolver::Create(*c->rig, targets, o);
@@ -226,7 +175,7 @@ TEST(IkSolverJacobian, RegularizationDoesNotEnterResiduals) {
 // ---------------------------------------------------------------------------------------------------
 
 TEST(IkSolverResult, SolveAllocatesNothing) {
-  auto c = BranchRig();
+  auto c = testing::BranchRig();
   const IkRig& rig = *c->rig;
   std::mt19937 rng(9);
   const Pose goal = testing::PoseOf(rig, testing::RandomParamsWithinLimits(rig, rng));
