@@ -105,6 +105,7 @@ rigsolve_add_test(ik_test
     ik/ik_rig_test.cc
     ik/ik_solver_test.cc
     ik/ik_costs_test.cc
+    ik/ik_user_terms_test.cc
     ik/two_bone_test.cc
     ik/aim_test.cc
     ik/ccd_fabrik_test.cc

@@ -164,6 +164,9 @@ bool IkSolverOptions::IsValid(std::string* error) const {
   if (max_joint_step > 0 && backend == IkBackend::kCeres) {
     return fail("max_joint_step > 0 applies to the built-in solver only (IkBackend::kBuiltin), not to IkBackend::kCeres");
   }
+  if (user_terms && backend != IkBackend::kCeres) {
+    return fail("user_terms need backend = IkBackend::kCeres (the built-in solver has no ceres::Problem to add them to)");
+  }
   if (!(initial_trust_region_radius > 0) || !std::isfinite(initial_trust_region_radius)) {
     return fail("initial_trust_region_radius must be finite and > 0");
   }
@@ -956,8 +959,12 @@ Result<IkSolver> IkSolver::Create(const IkRig& rig, std::span<const IkTarget> la
 
 Status IkSolver::SetOptions(const IkSolverOptions& options) {
   RIGSOLVE_RETURN_IF_ERROR(options.Validate());
+  const bool had_user_terms = static_cast<bool>(impl_->options.user_terms);
   impl_->options = options;
-  if (options.backend == IkBackend::kCeres && !impl_->ceres) impl_->ceres = internal::MakeCeresBackend(impl_.get());
+  // User terms are added when the problem is built: new ones (or none after some) need a new problem.
+  if (options.backend == IkBackend::kCeres && (!impl_->ceres || had_user_terms || options.user_terms)) {
+    impl_->ceres = internal::MakeCeresBackend(impl_.get());
+  }
   return Status::Ok();
 }
 

@@ -1,8 +1,10 @@
 // IkBackend::kCeres: the same problem as the built-in solver, through a ceres::Problem built once per
 // solver and reused for every attempt: one parameter block (the rig's parameters) with the joint limits
 // as box bounds, one residual block (targets, then one regularisation row per parameter) evaluated by
-// IkSolver::Impl::Evaluate, DENSE_QR, Levenberg-Marquardt. An iteration callback stops at tolerance and
-// enforces the iteration budget; the time budget goes to max_solver_time_in_seconds.
+// IkSolver::Impl::Evaluate, DENSE_QR, Levenberg-Marquardt, plus the residual blocks the options' user
+// terms add when the problem is built. Without user terms an iteration callback stops at tolerance; with
+// them Ceres runs to its own convergence (ik_solver.h, "User terms"). The iteration budget goes to
+// max_num_iterations, the time budget to max_solver_time_in_seconds.
 #include <ceres/ceres.h>
 
 #include <algorithm>
@@ -62,7 +64,13 @@ class ToleranceCallback final : public ceres::IterationCallback {
 class CeresBackend final : public IkCeresBackend {
  public:
   explicit CeresBackend(IkSolver::Impl* s)
-      : s_(s), x_(s->n, 0.0), scratch_(std::max(s->m, 1), 0.0), cost_(s, &use_regularization_), callback_(s, x_.data(), &scratch_) {
+      : s_(s),
+        x_(s->n, 0.0),
+        scratch_(std::max(s->m, 1), 0.0),
+        base_{s->local},
+        user_terms_(static_cast<bool>(s->options.user_terms)),
+        cost_(s, &use_regularization_),
+        callback_(s, x_.data(), &scratch_) {
     ceres::Problem::Options po;
     po.cost_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
     problem_ = std::make_unique<ceres::Problem>(po);
@@ -71,6 +79,7 @@ class CeresBackend final : public IkCeresBackend {
       if (std::isfinite(s->lower[i])) problem_->SetParameterLowerBound(x_.data(), i, s->lower[i]);
       if (std::isfinite(s->upper[i])) problem_->SetParameterUpperBound(x_.data(), i, s->upper[i]);
     }
+    if (user_terms_) s->options.user_terms(IkUserTermContext{problem_.get(), x_.data(), s->rig, &base_});
   }
 
   IkAttemptEnd Run(double* x, int iteration_cap, bool use_regularization, int* iterations) override {
@@ -78,7 +87,8 @@ class CeresBackend final : public IkCeresBackend {
     std::copy(x, x + s_->n, x_.begin());
     for (int i = 0; i < s_->n; ++i) x_[i] = std::clamp(x_[i], s_->lower[i], s_->upper[i]);
     use_regularization_ = use_regularization;
-    if (s_->Evaluate(x_.data(), scratch_.data(), nullptr)) return IkAttemptEnd::kConverged;
+    std::copy(s_->local.begin(), s_->local.end(), base_.local.begin());  // the user terms' base pose
+    if (!user_terms_ && s_->Evaluate(x_.data(), scratch_.data(), nullptr)) return IkAttemptEnd::kConverged;
 
     ceres::Solver::Options so;
     so.linear_solver_type = ceres::DENSE_QR;  // Debian's Ceres would pick a sparse solver otherwise
@@ -88,7 +98,7 @@ class CeresBackend final : public IkCeresBackend {
     so.logging_type = ceres::SILENT;
     so.minimizer_progress_to_stdout = false;
     so.update_state_every_iteration = true;  // the callback reads x_
-    so.callbacks.push_back(&callback_);
+    if (!user_terms_) so.callbacks.push_back(&callback_);
     const int remaining = o.max_iterations - s_->iterations_used;
     so.max_num_iterations = std::max(1, std::min(iteration_cap, remaining));
     if (s_->has_deadline) {
@@ -106,7 +116,8 @@ class CeresBackend final : public IkCeresBackend {
     std::copy(x_.begin(), x_.end(), x);
     switch (summary.termination_type) {
       case ceres::USER_SUCCESS: return IkAttemptEnd::kConverged;
-      case ceres::CONVERGENCE: return IkAttemptEnd::kStalled;
+      case ceres::CONVERGENCE:  // with user terms, Ceres' convergence is the attempt's: where are the targets?
+        return user_terms_ && s_->Evaluate(x_.data(), scratch_.data(), nullptr) ? IkAttemptEnd::kConverged : IkAttemptEnd::kStalled;
       case ceres::NO_CONVERGENCE: {
         const bool budget = s_->iterations_used + *iterations >= o.max_iterations ||
                             (s_->has_deadline && IkClock::now() >= s_->deadline);
@@ -119,6 +130,8 @@ class CeresBackend final : public IkCeresBackend {
  private:
   IkSolver::Impl* s_;
   std::vector<double> x_, scratch_;
+  Pose base_;               // IkUserTermContext::base: the current solve's pose
+  bool user_terms_ = false;  // the options held user terms when the problem was built
   bool use_regularization_ = false;
   IkCostFunction cost_;
   ToleranceCallback callback_;

@@ -111,12 +111,31 @@
 // restarts the attempts after the first (>= 0; with max_joint_step the solve within the step box is
 // the first attempt), time_us the wall time of the whole call.
 //
+// User terms (IkSolverOptions::user_terms). A callback adds residual blocks of the caller's own (ik_costs.h
+// makes IK ones; any ceres::CostFunction will do) to the Ceres backend's problem, over the solver's
+// parameter block; it runs once, when that problem is built (Create, and SetOptions whenever the old or
+// the new options hold user terms). User terms need backend = IkBackend::kCeres: with kBuiltin,
+// IsValid / Validate reject them (kInvalidArgument), since the built-in solver has no ceres::Problem.
+// With user terms an attempt does not stop when the targets come within tolerance (the user terms
+// would be left unminimised): Ceres runs to its own convergence (function_tolerance, gradient_tolerance,
+// parameter_tolerance above) or to the budget, and the status says where the targets stand at that
+// point: converged when every weighted target is within tolerance, unreachable_best_effort when Ceres
+// converged with some outside (a user term may pull against them), budget_exhausted as above.
+//
+//   IkSolverOptions options;
+//   options.backend = IkBackend::kCeres;
+//   options.user_terms = [&](const IkUserTermContext& c) {   // once, when the problem is built
+//     c.problem->AddResidualBlock(MakeIkTargetCost(*c.rig, extra_target, c.base).value().release(), nullptr,
+//                                 c.params);
+//   };
+//
 // Allocation and threads: Create allocates everything; Solve allocates nothing once `report`'s vectors
 // and message have grown to size (reuse one IkReport; IkBackend::kBuiltin only). A solver is not
 // thread-safe; use one per thread (they may share the rig, which is read-only).
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <span>
 #include <string>
@@ -126,7 +145,22 @@
 #include "rigsolve/rig/pose.h"
 #include "rigsolve/rig/status.h"
 
+namespace ceres {
+class Problem;
+}  // namespace ceres
+
 namespace rigsolve {
+
+// What a user term receives when the Ceres backend builds its problem (see "User terms" above).
+struct IkUserTermContext {
+  ceres::Problem* problem = nullptr;  // the solver's problem: add residual blocks (or blocks of your own)
+  double* params = nullptr;           // its parameter block: rig->num_params() values, the rig's layout
+  const IkRig* rig = nullptr;
+  // The pose passed to the current Solve (non-free values: translations, scales, locked rotations),
+  // refreshed before every attempt; pass it as MakeIkTargetCost's base. Owned by the solver.
+  const Pose* base = nullptr;
+};
+using IkUserTerms = std::function<void(const IkUserTermContext&)>;
 
 enum class IkStart {
   kPose,      // the pose passed to Solve (warm start: the previous frame's solution)
@@ -195,6 +229,10 @@ struct IkSolverOptions {
   // solver only). With a cold start (rest, mid-range) it has no effect.
   double max_joint_step = 0;
 
+  // Residual blocks of the caller's own, added to the Ceres problem (see "User terms" above); empty:
+  // none. Needs backend = IkBackend::kCeres, and changes what ends an attempt.
+  IkUserTerms user_terms;
+
   // Levenberg-Marquardt, as in ceres::Solver::Options.
   // > 0; an attempt's first damping is the inverse. Ceres' default is 1e4 (nearly a Gauss-Newton first
   // step), right for a warm start near the answer (2 iterations a frame for the humanoid following a
@@ -237,7 +275,9 @@ class IkSolver {
   void Solve(std::span<const IkTarget> targets, Pose* pose, IkReport* report);
   IkReport Solve(std::span<const IkTarget> targets, Pose* pose);  // the same, returning a fresh report
 
-  Status SetOptions(const IkSolverOptions& options);  // validated; nothing reallocated
+  // Validated; nothing reallocated, except that the Ceres problem is rebuilt (and the user terms' callback
+  // run) when the old or the new options hold user terms.
+  Status SetOptions(const IkSolverOptions& options);
   const IkSolverOptions& options() const;
   const IkRig& rig() const;
   int num_residuals() const;  // target residual rows (regularisation excluded)
