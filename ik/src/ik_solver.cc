@@ -11,6 +11,7 @@
 #include <limits>
 
 #include "ik_solver_internal.h"
+#include "rigsolve/ik/ik_costs.h"
 #include "rigsolve/ik/ik_evaluate.h"
 #include "rigsolve/rig/quaternion.h"
 
@@ -31,53 +32,6 @@ using Jet3 = ceres::Jet<double, 3>;
 constexpr int kPartials = 12;
 using Jet12 = ceres::Jet<double, kPartials>;
 using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-
-int RowsOf(IkTargetType type, bool aim_up) {
-  switch (type) {
-    case IkTargetType::kPose: return 6;
-    case IkTargetType::kAim: return aim_up ? 6 : 3;
-    default: return 3;
-  }
-}
-
-template <typename T>
-bool Normalize(const Vector3<T>& v, Vector3<T>* out) {
-  using std::sqrt;
-  const T n2 = v.squaredNorm();
-  if (n2 < T(1e-24)) return false;
-  *out = v / sqrt(n2);
-  return true;
-}
-
-// Unit vector of v with the component along unit `dir` removed; false when it vanishes.
-template <typename T>
-bool Perpendicular(const Vector3<T>& v, const Vector3<T>& dir, Vector3<T>* out) {
-  return Normalize<T>(Vector3<T>(v - dir * dir.dot(v)), out);
-}
-
-// The residuals of an aim or pole target (see ik_solver.h), unweighted, templated for Jet12.
-template <typename T>
-void GeometricResidual(const IkTarget& t, bool aim_up, const Vector3<T>& p, const Quaternion<T>& q, const Vector3<T>& a,
-                       const Vector3<T>& b, T* r) {
-  for (int i = 0; i < RowsOf(t.type, aim_up); ++i) r[i] = T(0);
-  if (t.type == IkTargetType::kAim) {
-    Vector3<T> dir, u;
-    if (!Normalize<T>(Vector3<T>(q * t.axis.cast<T>()), &dir)) return;
-    if (!Normalize<T>(Vector3<T>(t.position.cast<T>() - p), &u)) return;  // the point sits on the target
-    for (int i = 0; i < 3; ++i) r[i] = dir[i] - u[i];
-    if (aim_up) {
-      Vector3<T> up, pole;
-      if (!Perpendicular<T>(Vector3<T>(q * t.up.cast<T>()), dir, &up)) return;
-      if (!Perpendicular<T>(Vector3<T>(t.pole.cast<T>() - p), dir, &pole)) return;
-      for (int i = 0; i < 3; ++i) r[3 + i] = up[i] - pole[i];
-    }
-  } else if (t.type == IkTargetType::kPole) {
-    Vector3<T> limb, wanted;
-    if (!Normalize<T>(Vector3<T>((b - a).cross(p - a)), &limb)) return;
-    if (!Normalize<T>(Vector3<T>((t.pole.cast<T>() - a).cross(p - a)), &wanted)) return;
-    for (int i = 0; i < 3; ++i) r[i] = limb[i] - wanted[i];
-  }
-}
 
 // The angle whose chord is |r|: |r| = 2 sin(angle / 2).
 double ChordAngle(const double* r) {
@@ -261,10 +215,12 @@ bool IkSolver::Impl::Evaluate(const double* p, double* res, double* jacobian, bo
     double pe = 0, oe = 0;
     slot_ok[ti] = 1;
     int orow = -1;  // first orientation row of a position + orientation target
+    // Residual values by ik_costs.h's definition (the rows its cost functions give); the partials of
+    // position and orientation rows are analytic, those of aim and pole rows by Jets of the same code.
+    if (slot.type != IkTargetType::kAim && slot.type != IkTargetType::kPole) IkFrameResidual<double>(t, pt, qe, a, b, r);
     if (slot.type == IkTargetType::kPosition || slot.type == IkTargetType::kPose) {
-      const Eigen::Vector3d d = pt - t.position;
-      pe = d.norm();
-      for (int i = 0; i < 3; ++i) { r[i] = sw * d[i]; partials[i][i] = sw; }
+      pe = (pt - t.position).norm();
+      for (int i = 0; i < 3; ++i) partials[i][i] = sw;
       if (slot.type == IkTargetType::kPose) orow = 3;
     }
     if (slot.type == IkTargetType::kOrientation) orow = 0;
@@ -275,7 +231,6 @@ bool IkSolver::Impl::Evaluate(const double* p, double* res, double* jacobian, bo
       oe = 2 * std::atan2(d.vec().norm(), d.w());
       const Eigen::Matrix3d dr = 2 * 0.5 * (d.w() * Eigen::Matrix3d::Identity() - Skew(d.vec())) * qt.toRotationMatrix().transpose();
       for (int i = 0; i < 3; ++i) {
-        r[orow + i] = sw * 2 * d.vec()[i];
         for (int c = 0; c < 3; ++c) partials[orow + i][3 + c] = sw * dr(i, c);
       }
     }
@@ -295,14 +250,13 @@ bool IkSolver::Impl::Evaluate(const double* p, double* res, double* jacobian, bo
         const Quaternion<Jet12> qj(qj0.w() + Jet12(0.5) * wq.w(), qj0.x() + Jet12(0.5) * wq.x(), qj0.y() + Jet12(0.5) * wq.y(),
                                    qj0.z() + Jet12(0.5) * wq.z());
         Jet12 rj[6];
-        GeometricResidual<Jet12>(t, slot.aim_up, pj, qj, aj, bj, rj);
+        IkFrameResidual<Jet12>(t, pj, qj, aj, bj, rj);
         for (int i = 0; i < rows; ++i) {
-          r[i] = sw * rj[i].a;
-          for (int c = 0; c < kPartials; ++c) partials[i][c] = sw * rj[i].v[c];
+          r[i] = rj[i].a;
+          for (int c = 0; c < kPartials; ++c) partials[i][c] = rj[i].v[c];
         }
       } else {
-        GeometricResidual<double>(t, slot.aim_up, pt, qe, a, b, r);
-        for (int i = 0; i < rows; ++i) r[i] *= sw;
+        IkFrameResidual<double>(t, pt, qe, a, b, r);
       }
       // Errors exactly as EvaluateTargets measures them.
       if (slot.type == IkTargetType::kAim) {
@@ -890,7 +844,7 @@ Result<IkSolver> IkSolver::Create(const IkRig& rig, std::span<const IkTarget> la
       slot.grand = sk.parent(slot.parent);
     }
     slot.row = s.m;
-    slot.rows = RowsOf(t.type, slot.aim_up);
+    slot.rows = IkTargetResidualCount(t);
     s.m += slot.rows;
     s.slots.push_back(slot);
     for (int j = slot.joint; j != kNoParent; j = sk.parent(j)) needed[j] = 1;

@@ -19,8 +19,9 @@
 // model's parameters in skeleton order, then the root translation). Every cost has exactly one
 // parameter block of rig.num_params() doubles.
 //
-// Residuals of one target (IkTargetResidual), in model space, each scaled by sqrt(weight), exactly as
-// IkSolver's residual rows (ik_solver.h, "The problem"); p is the effector point, q the effector
+// Residuals of one target (IkTargetResidual), in model space, each scaled by sqrt(weight): IkSolver's
+// residual rows (ik_solver.h, "The problem"), whose built-in evaluation calls the same IkFrameResidual
+// below; p is the effector point, q the effector
 // joint's model rotation (its column-normalised linear part as a unit quaternion):
 //   position      p - p*                                          3 rows, metres: |r| = position error
 //   orientation   2 vec(d), d = q*⁻¹ q with w >= 0                3 rows: |r| = 2 sin(angle / 2)

@@ -40,8 +40,9 @@
 // (Woodbury), which is what keeps a 24-joint tail with one position target at a 3 x 3 Cholesky per
 // iteration. Jacobians are analytic for the kinematic chain (joint angular velocities crossed with lever
 // arms) with each joint model's local derivative by ceres::Jet autodiff, and aim / pole residuals by Jet
-// autodiff; tests check them against central finite differences. Exact for uniform joint scale (any
-// value); with non-uniform scale the rotation derivatives are approximate, which slows convergence but
+// autodiff; the residual values (and the aim / pole partials) come from IkFrameResidual, the per-target
+// code of ik_costs.h's cost functions; tests check them against central finite differences. Exact for
+// uniform joint scale (any value); with non-uniform scale the rotation derivatives are approximate, which slows convergence but
 // never the error measure. IkBackend::kCeres solves the same problem with Ceres itself: a ceres::Problem
 // built once per solver and reused (the same analytic cost function, box bounds through
 // SetParameterLowerBound / UpperBound, DENSE_QR, Ceres' Levenberg-Marquardt, one ceres::Solve per
