@@ -21,8 +21,8 @@
 //
 // Residuals of one target (IkTargetResidual), in model space, each scaled by sqrt(weight): IkSolver's
 // residual rows (ik_solver.h, "The problem"), whose built-in evaluation calls the same IkFrameResidual
-// below; p is the effector point, q the effector
-// joint's model rotation (its column-normalised linear part as a unit quaternion):
+// below. p is the effector point, q the effector joint's model rotation (its column-normalised linear
+// part as a unit quaternion), p* and q* the target's position and orientation:
 //   position      p - p*                                          3 rows, metres: |r| = position error
 //   orientation   2 vec(d), d = q*⁻¹ q with w >= 0                3 rows: |r| = 2 sin(angle / 2)
 //   pose          position rows, then orientation rows            6 rows
@@ -31,13 +31,16 @@
 //   pole          unit((b - a) × (p - a)) - unit((pole - a) × (p - a))    3 rows, a and b the origins of
 //                 the effector joint's grandparent and parent: |r| = 2 sin(angle between the planes / 2)
 // where a normalisation would divide by (almost) zero (the point on the aim target, a degenerate plane)
-// the rows are zero, as in the solver. The errors EvaluateTargets reports follow from these: the
-// position error is |r| / sqrt(weight), the orientation error 2 asin(|r| / (2 sqrt(weight))).
+// the rows are zero, as in the solver. For weight > 0, EvaluateTargets' errors follow from the rows:
+// a position or pose target's position error is |r| / sqrt(weight) of its position rows, and the
+// orientation error of orientation, pose, aim (its first three rows) and pole targets is
+// 2 asin(|r| / (2 sqrt(weight))). (An aim's position error, the point's distance from the aim ray, is
+// not a function of its rows.)
 //
-// Priors (IkParamPriorResidual): r_i = sqrt(w_i) (x_i - c_i), one row per parameter; IkSolver's rest
-// regularisation is w_i = rest_weight + the joint's stiffness for rotation parameters, rest_weight for
-// the root translation, c = rig.RestParams() (MakeRestPriorCost). A previous-frame pull is
-// MakeParamPriorCost(weights, previous x).
+// Priors (IkParamPriorResidual): r_i = sqrt(w_i) (x_i - c_i), one row per parameter. MakeRestPriorCost
+// is IkSolver's regularisation with previous_weight = 0: w_i = rest_weight + the joint's stiffness for
+// rotation parameters, rest_weight for the root translation, c = rig.RestParams(). A pull towards the
+// previous frame is MakeParamPriorCost(n, weights, previous parameters).
 //
 // Non-free values. Translations, scales and the rotations of locked joints come from a base pose
 // (`base`; null means the skeleton's rest pose), read at every evaluation, so a caller may change its
@@ -187,9 +190,7 @@ void IkFrameResidual(const IkTarget& t, const Vector3<T>& p, const Quaternion<T>
     Quaternion<T> d = t.orientation.normalized().conjugate().template cast<T>() * q;
     if (d.w() < T(0)) d.coeffs() = -d.coeffs();  // the shorter way round
     for (int i = 0; i < 3; ++i) r[orow + i] = T(sw * 2) * d.vec()[i];
-    return;
-  }
-  if (t.type == IkTargetType::kAim || t.type == IkTargetType::kPole) {
+  } else if (t.type == IkTargetType::kAim || t.type == IkTargetType::kPole) {
     internal::IkGeometricRows<T>(t, p, q, a, b, r);
     for (int i = 0; i < rows; ++i) r[i] *= T(sw);
   }
