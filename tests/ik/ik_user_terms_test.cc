@@ -1,4 +1,5 @@
-// IkSolverOptions::user_terms: rejected with the built-in backend; on the Ceres backend a user term
+// IkSolverOptions::user_terms: rejected with the built-in backend; the callback runs when the problem is
+// built (Create, SetOptions), not per solve; on the Ceres backend a user term
 // (the elbow kept above a plane, a joint angle pulled to a value) changes the solution as asked while the
 // targets are still met, and without the term the same solve breaks the constraint.
 #include <gtest/gtest.h>
@@ -86,6 +87,28 @@ TEST(IkUserTermsValidity, BuiltinBackendRejectsUserTerms) {
   EXPECT_EQ(IkSolver::Create(*arm->rig, targets, o).status().code(), StatusCode::kInvalidArgument);
   o.backend = IkBackend::kCeres;
   EXPECT_TRUE(IkSolver::Create(*arm->rig, targets, o).ok());
+}
+
+// The callback runs when the problem is built: at Create, and again when SetOptions brings user terms.
+TEST(IkUserTermsResult, CallbackRunsWhenTheProblemIsBuilt) {
+  auto arm = testing::MakeHumanArm();
+  const std::vector<IkTarget> targets = {IkTarget::Position(arm->tip, Vector3d(0.5, 1.2, 0.1))};
+  int calls = 0;
+  IkSolverOptions o = CeresOptions();
+  Result<IkSolver> solver = IkSolver::Create(*arm->rig, targets, o);
+  ASSERT_TRUE(solver.ok());
+  o.user_terms = [&](const IkUserTermContext& c) {
+    ++calls;
+    EXPECT_EQ(c.rig, arm->rig.get());
+    EXPECT_EQ(c.base->num_joints(), arm->skeleton->num_joints());
+  };
+  ASSERT_TRUE(solver->SetOptions(o).ok());
+  EXPECT_EQ(calls, 1);
+  Pose pose = RestPose(*arm->skeleton);
+  EXPECT_EQ(solver->Solve(targets, &pose).status, IkStatus::kConverged);
+  EXPECT_EQ(calls, 1);
+  ASSERT_TRUE(IkSolver::Create(*arm->rig, targets, o).ok());
+  EXPECT_EQ(calls, 2);
 }
 
 // The hand below the shoulder: left alone the arm drops its elbow below the shoulder's height; with the

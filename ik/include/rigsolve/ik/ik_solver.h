@@ -157,8 +157,10 @@ struct IkUserTermContext {
   ceres::Problem* problem = nullptr;  // the solver's problem: add residual blocks (or blocks of your own)
   double* params = nullptr;           // its parameter block: rig->num_params() values, the rig's layout
   const IkRig* rig = nullptr;
-  // The pose passed to the current Solve (non-free values: translations, scales, locked rotations),
-  // refreshed before every attempt; pass it as MakeIkTargetCost's base. Owned by the solver.
+  // The non-free values (translations, scales, locked rotations) of the pose passed to the current
+  // Solve, refreshed before every attempt; pass it as MakeIkTargetCost's base. Its free joints'
+  // rotations and the root translation are stale: take them from params (IkRig::ParamsToPose).
+  // Owned by the solver, valid as long as the problem.
   const Pose* base = nullptr;
 };
 using IkUserTerms = std::function<void(const IkUserTermContext&)>;
