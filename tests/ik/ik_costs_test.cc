@@ -49,6 +49,11 @@ Pose TurnedBase(const IkRig& rig, std::mt19937& rng) {
   return base;
 }
 
+// Every target type, aimed near a random pose within limits.
+std::vector<IkTarget> RandomTargets(const IkRig& rig, std::mt19937& rng) {
+  return testing::EveryTarget(rig, testing::PoseOf(rig, testing::RandomParamsWithinLimits(rig, rng)), rng);
+}
+
 TEST(IkCostsValidity, BadInputIsRejected) {
   auto c = testing::BranchRig();
   const IkRig& rig = *c->rig;
@@ -83,7 +88,7 @@ void CheckGradients(const testing::IkChain& c, uint32_t seed) {
   int probes = 0;
   for (int trial = 0; trial < 5; ++trial) {
     const std::vector<double> x = testing::RandomParamsWithinLimits(rig, rng);
-    const std::vector<IkTarget> targets = testing::EveryTarget(rig, testing::PoseOf(rig, testing::RandomParamsWithinLimits(rig, rng)), rng);
+    const std::vector<IkTarget> targets = RandomTargets(rig, rng);
     std::vector<std::unique_ptr<ceres::CostFunction>> costs;
     for (const IkTarget& t : targets) costs.push_back(TargetCost(rig, t, &base));
     costs.push_back(std::move(MakeRestPriorCost(rig, 0.3)).value());
@@ -112,7 +117,7 @@ TEST(IkCostsResult, SameResidualsAndJacobianAsTheSolver) {
   const int n = rig.num_params();
   for (int trial = 0; trial < 5; ++trial) {
     const std::vector<double> x = testing::RandomParamsWithinLimits(rig, rng);
-    const std::vector<IkTarget> targets = testing::EveryTarget(rig, testing::PoseOf(rig, testing::RandomParamsWithinLimits(rig, rng)), rng);
+    const std::vector<IkTarget> targets = RandomTargets(rig, rng);
     Result<IkSolver> solver = IkSolver::Create(rig, targets);
     ASSERT_TRUE(solver.ok());
     const int m = solver->num_residuals();
@@ -126,7 +131,8 @@ TEST(IkCostsResult, SameResidualsAndJacobianAsTheSolver) {
       for (size_t i = 0; i < rc.size(); ++i, ++row) {
         EXPECT_NEAR(rc[i], r[row], 1e-12) << IkTargetTypeName(t.type) << " row " << i;
         for (int col = 0; col < n; ++col) {
-          EXPECT_NEAR(jc[i * n + col], jac[static_cast<size_t>(row) * n + col], 1e-9) << IkTargetTypeName(t.type) << " (" << i << ", " << col << ")";
+          EXPECT_NEAR(jc[i * n + col], jac[static_cast<size_t>(row) * n + col], 1e-9)
+              << IkTargetTypeName(t.type) << " (" << i << ", " << col << ")";
         }
       }
     }
@@ -142,14 +148,15 @@ TEST(IkCostsResult, ResidualNormsAgreeWithEvaluateTargets) {
   for (int trial = 0; trial < 10; ++trial) {
     const std::vector<double> x = testing::RandomParamsWithinLimits(rig, rng);
     const Pose pose = testing::PoseOf(rig, x);
-    std::vector<IkTarget> targets = testing::EveryTarget(rig, testing::PoseOf(rig, testing::RandomParamsWithinLimits(rig, rng)), rng);
+    std::vector<IkTarget> targets = RandomTargets(rig, rng);
     // Known answers: the hand 5 cm off, the wrist turned by 0.3 rad, weight 4 (sqrt 2).
     Vector3d p;
     Quaterniond q;
     testing::EffectorFrame(rig, pose, rig.FindEffector("hand"), &p, &q);
     targets.push_back(IkTarget::Position(rig.FindEffector("hand"), p + Vector3d(0.03, -0.04, 0), 4.0));
     testing::EffectorFrame(rig, pose, rig.FindEffector("wrist"), &p, &q);
-    targets.push_back(IkTarget::Orientation(rig.FindEffector("wrist"), q * Quaterniond(Eigen::AngleAxisd(0.3, Vector3d(2, -1, 1).normalized())), 4.0));
+    const Quaterniond turn(Eigen::AngleAxisd(0.3, Vector3d(2, -1, 1).normalized()));
+    targets.push_back(IkTarget::Orientation(rig.FindEffector("wrist"), q * turn, 4.0));
     IkReport report;
     EvaluateTargets(rig, pose, targets, &report);
     for (size_t k = 0; k < targets.size(); ++k) {
