@@ -51,6 +51,8 @@ Status PoseFitOptions::Validate() const {
     return bad("warm_start_trust_region_radius must be > 0");
   }
   if (threads < 1) return bad("threads must be >= 1");
+  if (backend != FitBackend::kBuiltin && backend != FitBackend::kCeres) return bad("backend must be builtin or ceres");
+  if (user_terms && backend != FitBackend::kCeres) return bad("user_terms need backend = FitBackend::kCeres (the builtin solver has no ceres::Problem to add them to)");
   for (size_t i = 0; i < confidence.size(); ++i) {
     if (!(confidence[i] >= 0 && std::isfinite(confidence[i]))) return bad("confidence[" + std::to_string(i) + "] must be finite and >= 0");
   }
@@ -580,7 +582,7 @@ Status PoseFitter::Fit(std::span<const Points3d> frames, std::vector<Pose>* pose
   const int n = problem.num_params();
   const IkRig& rig = *impl_->rig;
   WindowSolver solver(&problem, options, rig.lower_bounds(), rig.upper_bounds(), impl_->diagonal);
-  const bool use_ceres = options.backend == FitBackend::kCeres || static_cast<bool>(options.user_terms);
+  const bool use_ceres = options.backend == FitBackend::kCeres;
   report->backend = use_ceres ? FitBackend::kCeres : FitBackend::kBuiltin;
   std::unique_ptr<CeresWindowSolver> ceres_solver;
   if (use_ceres) ceres_solver = std::make_unique<CeresWindowSolver>(&problem, options, &impl_->character, impl_->diagonal);

@@ -219,13 +219,14 @@ TEST(PoseBackendsProgress, TheCallbackStopsACeresFit) {
   EXPECT_EQ(calls, 2);
 }
 
-// A user term: joint 3's block pulled hard to a value. It must change the answer to (near) that value,
-// run on Ceres even when the options say builtin, and see every frame of its window.
+// A user term: joint 3's block pulled hard to a value. It must change the answer to (near) that value
+// and see every frame of its window; the builtin backend refuses user terms.
 TEST(PoseBackendsUserTerms, ATermIsAddedToEveryWindowAndMovesTheAnswer) {
   const TreeCharacter c = MakeTreeCharacter(8, 500);
   const std::vector<Points3d> frames = RandomFrames(c, SkinningMethod::kLbs, 4, 61, 0.5);
   PoseFitOptions options;
   options.window = 2;
+  options.backend = FitBackend::kCeres;
   const int joint = 3;
   std::vector<int> seen_first_frames;
   options.user_terms = [&](const PoseFitTermContext& ctx) {
@@ -240,6 +241,11 @@ TEST(PoseBackendsUserTerms, ATermIsAddedToEveryWindowAndMovesTheAnswer) {
     }
     return Status::Ok();
   };
+  PoseFitOptions on_builtin = options;
+  on_builtin.backend = FitBackend::kBuiltin;
+  auto refused = PoseFitter::CreateForMesh({&c.skeleton, &c.rest, &c.weights}, on_builtin);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_NE(refused.status().message().find("user_terms need backend"), std::string::npos) << refused.status().message();
   auto fitter = PoseFitter::CreateForMesh({&c.skeleton, &c.rest, &c.weights}, options);
   ASSERT_TRUE(fitter.ok());
   std::vector<Pose> poses;

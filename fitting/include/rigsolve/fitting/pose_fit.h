@@ -168,12 +168,15 @@ struct PoseFitOptions {
   // one residual block per observation and frame (analytic Jacobians, the same derivatives as the
   // built-in solver; the loss and confidence through ceres::ScaledLoss), NormalPrior rest terms and
   // block-difference smoothness terms, solved by Ceres' Levenberg-Marquardt with the limits as bounds.
-  // The same tolerances, iteration budget and trust-region radii apply. With user_terms the fit runs on
-  // Ceres whatever this says (PoseFitReport::backend tells).
+  // The same tolerances, iteration budget and trust-region radii apply, and the same rmse_tolerance stop
+  // (an iteration callback). Ceres keeps the limits by projecting its steps: with many limits active it
+  // may stop at a point the built-in active set improves on (tests/fitting/pose_backends_test.cc: 3-7 %
+  // lower RMSE for the built-in solver on frames posed far beyond ±0.2 rad limits).
   FitBackend backend = FitBackend::kBuiltin;
   // Ceres' linear solver; unset: DENSE_NORMAL_CHOLESKY for one frame, SPARSE_NORMAL_CHOLESKY for windows.
   std::optional<ceres::LinearSolverType> ceres_linear_solver;
-  // Extra residuals (feet on the floor, symmetry, a learned prior), called once per window.
+  // Extra residuals (feet on the floor, symmetry, a learned prior), called once per window; they need
+  // backend kCeres (Validate fails otherwise: the built-in solver has no ceres::Problem to add them to).
   PoseFitUserTerms user_terms;
 
   Status Validate() const;  // kInvalidArgument naming the field
