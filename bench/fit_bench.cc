@@ -41,10 +41,7 @@ struct Scene {
 
 // Fits frame i + 1 warm-started from frame i's solution (the pose every window starts from): each
 // iteration of the loop is one warm-started frame.
-void RunWarmFrames(benchmark::State& state, const Scene& scene, SkinningMethod method, int threads) {
-  PoseFitOptions options;
-  options.method = method;
-  options.threads = threads;
+void RunWarmFrames(benchmark::State& state, const Scene& scene, const PoseFitOptions& options) {
   auto fitter = PoseFitter::CreateForMesh({&scene.skeleton, &scene.rest, &scene.weights}, options);
   if (!fitter.ok()) { state.SkipWithError(fitter.status().message().c_str()); return; }
   // Solutions of every frame, from a cold fit once.
@@ -67,6 +64,13 @@ void RunWarmFrames(benchmark::State& state, const Scene& scene, SkinningMethod m
   state.counters["joints"] = scene.skeleton.num_joints();
   state.counters["iterations"] = iterations / std::max<int64_t>(fits, 1);
   state.counters["max_rmse_rel"] = rmse;
+}
+
+void RunWarmFrames(benchmark::State& state, const Scene& scene, SkinningMethod method, int threads) {
+  PoseFitOptions options;
+  options.method = method;
+  options.threads = threads;
+  RunWarmFrames(state, scene, options);
 }
 
 Scene MakeScene(const Skeleton& s, const Points3d& rest, const SkinWeights& w, int frames, SkinningMethod m) {
@@ -146,6 +150,67 @@ void BM_TreeSequence(benchmark::State& state) {
   state.counters["frames"] = frames;
 }
 BENCHMARK(BM_TreeSequence)->Arg(4)->Arg(8)->Arg(16)->Unit(benchmark::kMillisecond)->Iterations(2);
+
+// Backends side by side (docs/benchmarks.md): the same warm-started frames, and a 30-frame window with
+// smoothness, on the built-in solver and on Ceres. Args: case, backend (0 builtin, 1 ceres), and for
+// Ceres the linear solver (0 the default, SPARSE_NORMAL_CHOLESKY; 1 DENSE_NORMAL_CHOLESKY; 2 DENSE_QR).
+PoseFitOptions BackendOptions(const benchmark::State& state, SkinningMethod method) {
+  PoseFitOptions options;
+  options.method = method;
+  options.backend = state.range(1) ? FitBackend::kCeres : FitBackend::kBuiltin;
+  if (state.range(2) == 1) options.ceres_linear_solver = ceres::DENSE_NORMAL_CHOLESKY;
+  if (state.range(2) == 2) options.ceres_linear_solver = ceres::DENSE_QR;
+  return options;
+}
+
+void BM_BackendFrame(benchmark::State& state) {
+  // 0, 1: CesiumMan LBS, DQS; 2: tree 50 joints 20k LBS; 3: CesiumMan LBS with a Huber loss.
+  const int which = static_cast<int>(state.range(0));
+  const SkinningMethod m = which == 1 ? SkinningMethod::kDqs : SkinningMethod::kLbs;
+  const Scene* scene = which == 2 ? &TreeScene(50, 20000, m) : CesiumScene(m);
+  if (!scene) { state.SkipWithError("CesiumMan.glb not found (shared sample assets absent)"); return; }
+  PoseFitOptions options = BackendOptions(state, m);
+  if (which == 3) options.loss = {RobustLoss::kHuber, 0.01};
+  RunWarmFrames(state, *scene, options);
+  static const char* names[] = {"cesiumman lbs", "cesiumman dqs", "tree 50 joints 20k lbs", "cesiumman lbs huber:0.01"};
+  state.SetLabel(std::string(names[which]) + (state.range(1) ? " ceres" : " builtin"));
+}
+BENCHMARK(BM_BackendFrame)
+    ->Args({0, 0, 0})->Args({0, 1, 0})->Args({0, 1, 1})->Args({0, 1, 2})
+    ->Args({1, 0, 0})->Args({1, 1, 0})->Args({1, 1, 1})
+    ->Args({2, 0, 0})->Args({2, 1, 0})->Args({2, 1, 1})
+    ->Args({3, 0, 0})->Args({3, 1, 0})
+    ->Unit(benchmark::kMillisecond);
+
+// CesiumMan's walk, 30 frames as one window with smoothness (a smoothing pass), each frame starting
+// from its own frame-by-frame solution.
+void BM_BackendWindow(benchmark::State& state) {
+  const Scene* scene = CesiumScene(SkinningMethod::kLbs);
+  if (!scene) { state.SkipWithError("CesiumMan.glb not found (shared sample assets absent)"); return; }
+  const std::span<const Points3d> window(scene->frames.data(), 30);
+  std::vector<Pose> start;
+  PoseFitReport report;
+  auto per_frame = PoseFitter::CreateForMesh({&scene->skeleton, &scene->rest, &scene->weights});
+  if (!per_frame.ok() || !per_frame->Fit(window, &start, &report).ok()) { state.SkipWithError("frame fit failed"); return; }
+  PoseFitOptions options = BackendOptions(state, SkinningMethod::kLbs);
+  options.window = 30;
+  options.smoothness_weight = 1e-4;
+  options.rmse_tolerance = 0;  // minimise data and smoothness both (the frames alone fit exactly)
+  auto fitter = PoseFitter::CreateForMesh({&scene->skeleton, &scene->rest, &scene->weights}, options);
+  if (!fitter.ok()) { state.SkipWithError(fitter.status().message().c_str()); return; }
+  double iterations = 0, rmse = 0;
+  for (auto _ : state) {
+    std::vector<Pose> poses = start;
+    if (!fitter->Fit(window, &poses, &report).ok()) std::abort();
+    iterations = report.frames[0].iterations;
+    rmse = report.max_rmse_relative();
+  }
+  state.counters["iterations"] = iterations;
+  state.counters["max_rmse_rel"] = rmse;
+  state.counters["converged"] = report.status == PoseFitStatus::kConverged;
+  state.SetLabel(std::string("cesiumman lbs, 30-frame window") + (state.range(1) ? " ceres" : " builtin"));
+}
+BENCHMARK(BM_BackendWindow)->Args({0, 0, 0})->Args({0, 1, 0})->Unit(benchmark::kMillisecond);
 
 }  // namespace
 }  // namespace rigsolve

@@ -15,26 +15,126 @@ namespace {
 
 using Storage = std::vector<std::vector<std::vector<double>>>;  // [frame][block] values
 
-// Prepares every frame's JointState from the current block values before Ceres evaluates.
+// One frame's data term without a robust loss, in square-root form at the current point: A (n x n) with
+// AᵀA = H and r with Aᵀr = g, H and g the Gauss-Newton matrix and gradient of ½ Σ c |p − y|² as the
+// built-in solver accumulates them (joint-pair form), and `rest` = sqrt(2 cost − |r|²) so that the
+// residual [r; rest] has the data term's cost. Ceres then sees the same cost, gradient and Gauss-Newton
+// model as from 3 V per-vertex rows, at the size of the frame's parameters.
+struct FrameSquareRoot {
+  bool have_cost = false, have_jacobian = false;
+  double cost = 0;
+  FrameStats stats;  // of the point it was computed at
+  Eigen::MatrixXd a;
+  Eigen::VectorXd r;
+  double rest = 0;
+  bool ok = true;
+};
+
+// A = sqrt(D) Lᵀ P and r = sqrt(D)⁻¹ L⁻¹ P g from H = Pᵀ L D Lᵀ P (pivoted LDLᵀ: H is only positive
+// semi-definite where a parameter moves nothing); pivots below 1e-14 of the largest count as zero.
+void FactorFrame(const Eigen::MatrixXd& h, const Eigen::VectorXd& g, double cost, FrameSquareRoot* out) {
+  const Eigen::LDLT<Eigen::MatrixXd> ldlt(h);
+  const Eigen::Index n = h.rows();
+  const Eigen::VectorXd d = ldlt.vectorD();
+  const double floor = 1e-14 * std::max(d.cwiseAbs().maxCoeff(), 1e-300);
+  const Eigen::MatrixXd p = ldlt.transpositionsP() * Eigen::MatrixXd::Identity(n, n);
+  const Eigen::MatrixXd lt = Eigen::MatrixXd(ldlt.matrixU()) * p;  // Lᵀ P
+  const Eigen::VectorXd pg = p * g;
+  const Eigen::VectorXd y = ldlt.matrixL().solve(pg);  // L⁻¹ P g
+  out->a.resize(n, n);
+  out->r.resize(n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const double di = d[i] > floor ? std::sqrt(d[i]) : 0.0;
+    out->a.row(i) = di * lt.row(i);
+    out->r[i] = di > 0 ? y[i] / di : 0.0;
+  }
+  out->rest = std::sqrt(std::max(0.0, 2 * cost - out->r.squaredNorm()));
+  out->ok = out->a.allFinite() && out->r.allFinite() && std::isfinite(out->rest);
+}
+
+// Prepares, before Ceres evaluates at a point, what the window's data residuals read: every frame's
+// JointState (per-observation blocks) or its square-root data term (FrameDataCost).
 class PrepareFrames final : public ceres::EvaluationCallback {
  public:
-  PrepareFrames(const PoseFitProblem& problem, const PoseBlocks& blocks, std::span<const WindowFrame> frames,
-                const Storage& storage, std::vector<JointState>* states)
-      : problem_(problem), blocks_(blocks), frames_(frames), storage_(storage), states_(*states) {}
-  void PrepareForEvaluation(bool /*evaluate_jacobians*/, bool new_evaluation_point) override {
-    if (!new_evaluation_point) return;
+  PrepareFrames(PoseFitProblem& problem, const PoseBlocks& blocks, const RobustLoss& loss,
+                std::span<const WindowFrame> frames, const Storage& storage, bool square_root)
+      : problem_(problem), blocks_(blocks), loss_(loss), frames_(frames), storage_(storage), square_root_(square_root),
+        states_(square_root ? 0 : frames.size(), problem.MakeJointState()), roots_(frames.size()) {}
+  void PrepareForEvaluation(bool evaluate_jacobians, bool new_evaluation_point) override {
     for (size_t f = 0; f < frames_.size(); ++f) {
+      if (new_evaluation_point) roots_[f].have_cost = roots_[f].have_jacobian = false;
+      if (!square_root_) {
+        if (!new_evaluation_point) continue;
+        const std::vector<double> x = blocks_.JoinParams(storage_[f]);
+        problem_.PrepareJoints(x.data(), *frames_[f].base, &states_[f]);
+        continue;
+      }
+      // The normal equations come with the cost (the built-in solver's evaluation computes both), even
+      // when Ceres asks for the cost only: it asks for the Jacobian next at every accepted candidate.
+      FrameSquareRoot& root = roots_[f];
+      if (root.have_jacobian) continue;
       const std::vector<double> x = blocks_.JoinParams(storage_[f]);
-      problem_.PrepareJoints(x.data(), *frames_[f].base, &states_[f]);
+      const WindowFrame& frame = frames_[f];
+      root.ok = problem_.Evaluate(x.data(), *frame.base, *frame.y, frame.missing, loss_, &h_, &g_, &root.stats);
+      root.cost = root.stats.cost;
+      root.have_cost = root.have_jacobian = true;
+      if (root.ok) FactorFrame(h_, g_, root.cost, &root);
     }
+  }
+  bool square_root() const { return square_root_; }
+  const JointState& state(int f) const { return states_[f]; }
+  const FrameSquareRoot& root(int f) const { return roots_[f]; }
+
+ private:
+  PoseFitProblem& problem_;
+  const PoseBlocks& blocks_;
+  const RobustLoss& loss_;
+  std::span<const WindowFrame> frames_;
+  const Storage& storage_;
+  bool square_root_;
+  std::vector<JointState> states_;
+  std::vector<FrameSquareRoot> roots_;
+  Eigen::MatrixXd h_;
+  Eigen::VectorXd g_;
+};
+
+// Frame f's data term as one residual block [r; rest] over all its blocks (FrameSquareRoot).
+class FrameDataCost final : public ceres::CostFunction {
+ public:
+  FrameDataCost(const PrepareFrames& prepared, const PoseBlocks& blocks, int f) : prepared_(prepared), blocks_(blocks), f_(f) {
+    set_num_residuals(blocks.num_params() + 1);
+    for (int b = 0; b < blocks.num_blocks(); ++b) mutable_parameter_block_sizes()->push_back(blocks.block_size(b));
+  }
+  bool Evaluate(double const* const* /*parameters: read through the prepared term*/, double* residuals,
+                double** jacobians) const override {
+    const FrameSquareRoot& root = prepared_.root(f_);
+    const int n = blocks_.num_params();
+    if (!root.ok) return false;
+    if (!root.have_jacobian) {  // a cost-only evaluation: any residual of the right norm
+      std::fill(residuals, residuals + n, 0.0);
+      residuals[n] = std::sqrt(2 * root.cost);
+      return std::isfinite(residuals[n]);
+    }
+    std::copy(root.r.data(), root.r.data() + n, residuals);
+    residuals[n] = root.rest;
+    if (!jacobians) return true;
+    for (int b = 0; b < blocks_.num_blocks(); ++b) {
+      if (!jacobians[b]) continue;
+      const std::span<const int> params = blocks_.block_params(b);
+      const int size = static_cast<int>(params.size());
+      double* jac = jacobians[b];
+      for (int row = 0; row < n; ++row) {
+        for (int k = 0; k < size; ++k) jac[row * size + k] = root.a(row, params[k]);
+      }
+      std::fill(jac + static_cast<size_t>(n) * size, jac + static_cast<size_t>(n + 1) * size, 0.0);
+    }
+    return true;
   }
 
  private:
-  const PoseFitProblem& problem_;
+  const PrepareFrames& prepared_;
   const PoseBlocks& blocks_;
-  std::span<const WindowFrame> frames_;
-  const Storage& storage_;
-  std::vector<JointState>& states_;
+  int f_;
 };
 
 // Observation o of one frame: p_o − y_o over its slots' blocks (confidence and loss outside, in the
@@ -89,8 +189,92 @@ PoseFitStatus StatusOf(const ceres::Solver::Summary& summary, bool stopped) {
   }
 }
 
-}  // namespace
+// The data terms: without a robust loss one square-root block per frame (FrameDataCost); with one, one
+// residual block per observation and frame, ρ through the Ceres loss and the confidence as its scale.
+void AddObservations(const PoseFitProblem& fit, const PoseFitOptions& options, const PoseBlocks& blocks,
+                     std::span<const WindowFrame> frames, Storage& storage, const PrepareFrames& prepared,
+                     ceres::Problem* problem) {
+  const RobustLoss& loss = options.loss;
+  if (loss.type == RobustLoss::kNone) {
+    for (size_t f = 0; f < frames.size(); ++f) {
+      std::vector<double*> all;
+      for (std::vector<double>& block : storage[f]) all.push_back(block.data());
+      problem->AddResidualBlock(new FrameDataCost(prepared, blocks, static_cast<int>(f)), nullptr, all);
+    }
+    return;
+  }
+  ceres::LossFunction* shared = nullptr;  // owned by the problem once used
+  auto loss_for = [&](double c) -> ceres::LossFunction* {
+    if (c == 1) {
+      if (!shared) shared = MakeCeresLoss(loss);
+      return shared;
+    }
+    return new ceres::ScaledLoss(MakeCeresLoss(loss), c, ceres::TAKE_OWNERSHIP);
+  };
+  std::vector<double*> pointers;
+  auto pointers_of = [&](std::span<const int> slots, int f) {
+    pointers.clear();
+    for (int slot : slots) pointers.push_back(storage[f][slot].data());
+    return pointers;
+  };
+  for (size_t f = 0; f < frames.size(); ++f) {
+    for (int obs = 0; obs < fit.num_observations(); ++obs) {
+      const double c = fit.confidence(obs);
+      if (!(c > 0) || (frames[f].missing && frames[f].missing[obs])) continue;
+      const std::span<const int> slots = fit.observation_slots(obs);
+      if (slots.empty()) continue;  // moves with no parameter: a constant of the cost
+      const Eigen::Vector3d y = frames[f].y->row(obs).transpose();
+      problem->AddResidualBlock(new ObservationCost(fit, prepared.state(static_cast<int>(f)), obs, y), loss_for(c),
+                                pointers_of(slots, static_cast<int>(f)));
+    }
+  }
+}
 
+// Rest and smoothness priors over the observed blocks (the frame before the window, when given, fixed).
+void AddPriors(const PoseFitProblem& fit, const PoseFitOptions& o, const PoseBlocks& blocks_, const double* prev,
+               Storage& storage, ceres::Problem* problem) {
+  const int w = static_cast<int>(storage.size());
+  const std::span<const uint8_t> unobserved = fit.unobserved_params();
+  const std::vector<std::vector<double>> rest_blocks = blocks_.SplitParams(fit.rest_params());
+  std::vector<std::vector<double>> prev_blocks;
+  if (prev) prev_blocks = blocks_.SplitParams({prev, static_cast<size_t>(fit.num_params())});
+  for (int b = 0; b < blocks_.num_blocks(); ++b) {
+    if (unobserved[blocks_.block_params(b)[0]]) continue;
+    for (int f = 0; f < w; ++f) {
+      double* block = storage[f][b].data();
+      if (o.rest_weight > 0) problem->AddResidualBlock(MakeBlockPriorCost(rest_blocks[b], o.rest_weight), nullptr, block);
+      if (o.smoothness_weight <= 0) continue;
+      if (f > 0) {
+        problem->AddResidualBlock(MakeBlockDifferenceCost(blocks_.block_size(b), o.smoothness_weight), nullptr, block,
+                                  storage[f - 1][b].data());
+      } else if (prev) {
+        problem->AddResidualBlock(MakeBlockPriorCost(prev_blocks[b], o.smoothness_weight), nullptr, block);
+      }
+    }
+  }
+}
+
+// Levenberg-Marquardt with the fitter's budget, tolerances and radius; measured defaults for the linear
+// solver (docs/benchmarks.md "Backends side by side").
+ceres::Solver::Options SolverOptions(const PoseFitOptions& o, double radius) {
+  ceres::Solver::Options so;
+  so.linear_solver_type = o.ceres_linear_solver ? *o.ceres_linear_solver : ceres::SPARSE_NORMAL_CHOLESKY;
+  so.minimizer_type = ceres::TRUST_REGION;
+  so.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
+  so.max_num_iterations = o.max_iterations;
+  so.function_tolerance = o.function_tolerance;
+  so.gradient_tolerance = o.gradient_tolerance;
+  so.parameter_tolerance = o.parameter_tolerance;
+  so.initial_trust_region_radius = radius;
+  so.num_threads = o.threads;
+  so.logging_type = ceres::SILENT;
+  so.minimizer_progress_to_stdout = false;
+  so.update_state_every_iteration = true;  // the iteration callback reads the blocks
+  return so;
+}
+
+
+}  // namespace
 
 CeresWindowSolver::CeresWindowSolver(PoseFitProblem* problem, const PoseFitOptions& options,
                                      const FitCharacter* character, double diagonal)
@@ -129,8 +313,7 @@ Status CeresWindowSolver::Solve(std::span<const WindowFrame> frames, int first_f
   };
   if (!frame_stats(initial)) { result->status = PoseFitStatus::kFailed; return Status::Ok(); }
 
-  std::vector<JointState> states(w, problem_.MakeJointState());
-  PrepareFrames prepare(problem_, blocks_, frames, storage, &states);
+  PrepareFrames prepare(problem_, blocks_, o.loss, frames, storage, o.loss.type == RobustLoss::kNone);
   ceres::Problem::Options po;
   po.evaluation_callback = &prepare;
   ceres::Problem problem(po);
@@ -146,46 +329,8 @@ Status CeresWindowSolver::Solve(std::span<const WindowFrame> frames, int first_f
   }
   for (int f = 0; f < w; ++f) blocks_.SetBounds(&problem, storage[f]);
 
-  // Observations: ρ through the loss, the confidence as its scale.
-  const RobustLoss& loss = o.loss;
-  ceres::LossFunction* shared = nullptr;  // owned by the problem once used
-  auto loss_for = [&](double c) -> ceres::LossFunction* {
-    if (c == 1) {
-      if (!shared) shared = MakeCeresLoss(loss);
-      return shared;
-    }
-    return new ceres::ScaledLoss(MakeCeresLoss(loss), c, ceres::TAKE_OWNERSHIP);
-  };
-  std::vector<double*> pointers;
-  for (int f = 0; f < w; ++f) {
-    for (int obs = 0; obs < problem_.num_observations(); ++obs) {
-      const double c = problem_.confidence(obs);
-      if (!(c > 0) || (frames[f].missing && frames[f].missing[obs])) continue;
-      pointers.clear();
-      for (int slot : problem_.observation_slots(obs)) pointers.push_back(storage[f][slot].data());
-      if (pointers.empty()) continue;  // moves with no parameter: a constant of the cost
-      problem.AddResidualBlock(new ObservationCost(problem_, states[f], obs, frames[f].y->row(obs).transpose()), loss_for(c), pointers);
-    }
-  }
-  // Priors over the observed blocks.
-  const std::span<const double> rest = problem_.rest_params();
-  const std::vector<std::vector<double>> rest_blocks = blocks_.SplitParams(rest);
-  std::vector<std::vector<double>> prev_blocks;
-  if (prev) prev_blocks = blocks_.SplitParams({prev, static_cast<size_t>(n)});
-  for (int b = 0; b < nb; ++b) {
-    if (unobserved[blocks_.block_params(b)[0]]) continue;
-    for (int f = 0; f < w; ++f) {
-      double* block = storage[f][b].data();
-      if (o.rest_weight > 0) problem.AddResidualBlock(MakeBlockPriorCost(rest_blocks[b], o.rest_weight), nullptr, block);
-      if (o.smoothness_weight <= 0) continue;
-      if (f > 0) {
-        problem.AddResidualBlock(MakeBlockDifferenceCost(blocks_.block_size(b), o.smoothness_weight), nullptr, block,
-                                 storage[f - 1][b].data());
-      } else if (prev) {
-        problem.AddResidualBlock(MakeBlockPriorCost(prev_blocks[b], o.smoothness_weight), nullptr, block);
-      }
-    }
-  }
+  AddObservations(problem_, o, blocks_, frames, storage, prepare, &problem);
+  AddPriors(problem_, o, blocks_, prev, storage, &problem);
   if (o.user_terms) {
     PoseFitTermContext context;
     context.problem = &problem;
@@ -201,25 +346,20 @@ Status CeresWindowSolver::Solve(std::span<const WindowFrame> frames, int first_f
                                               std::to_string(first_frame + w - 1));
   }
 
-  ceres::Solver::Options so;
-  so.linear_solver_type = o.ceres_linear_solver ? *o.ceres_linear_solver
-                                                : (w > 1 ? ceres::SPARSE_NORMAL_CHOLESKY : ceres::DENSE_NORMAL_CHOLESKY);
-  so.minimizer_type = ceres::TRUST_REGION;
-  so.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
-  so.max_num_iterations = o.max_iterations;
-  so.function_tolerance = o.function_tolerance;
-  so.gradient_tolerance = o.gradient_tolerance;
-  so.parameter_tolerance = o.parameter_tolerance;
-  so.initial_trust_region_radius = radius;
-  so.num_threads = o.threads;
-  so.logging_type = ceres::SILENT;
-  so.minimizer_progress_to_stdout = false;
-  so.update_state_every_iteration = true;  // the iteration callback reads the blocks
+  ceres::Solver::Options so = SolverOptions(o, radius);
   std::vector<FrameStats> current;
+  // With update_state_every_iteration the blocks hold the accepted point when the callback runs.
+  // In square-root form the last point evaluated before a successful step's callback is that step's:
+  // its statistics are at hand.
   WindowProgress callback(
       [&](int) {
         if (!(rmse_stop_ > 0)) return false;
-        frame_stats(&current);
+        if (prepare.square_root()) {
+          current.resize(w);
+          for (int f = 0; f < w; ++f) current[f] = prepare.root(f).stats;
+        } else {
+          frame_stats(&current);
+        }
         for (const FrameStats& st : current) {
           if (st.observed > 0 && !(st.sum_sq <= rmse_stop_ * rmse_stop_ * st.observed)) return false;
         }

@@ -36,7 +36,6 @@ class CeresWindowSolver {
                const std::function<bool(int, double)>& progress, CeresWindowResult* result);
 
  private:
-  class Window;
   PoseFitProblem& problem_;
   const PoseFitOptions& options_;
   const FitCharacter* character_;

@@ -165,15 +165,22 @@ struct PoseFitOptions {
 
   // kBuiltin (the default: measured faster on every row of docs/benchmarks.md "Backends side by side")
   // or kCeres: a ceres::Problem per window with one parameter block per joint and frame (PoseBlocks),
-  // one residual block per observation and frame (analytic Jacobians, the same derivatives as the
-  // built-in solver; the loss and confidence through ceres::ScaledLoss), NormalPrior rest terms and
-  // block-difference smoothness terms, solved by Ceres' Levenberg-Marquardt with the limits as bounds.
-  // The same tolerances, iteration budget and trust-region radii apply, and the same rmse_tolerance stop
-  // (an iteration callback). Ceres keeps the limits by projecting its steps: with many limits active it
-  // may stop at a point the built-in active set improves on (tests/fitting/pose_backends_test.cc: 3-7 %
-  // lower RMSE for the built-in solver on frames posed far beyond ±0.2 rad limits).
+  // solved by Ceres' Levenberg-Marquardt with the limits as bounds, the same tolerances, iteration budget,
+  // trust-region radii and rmse_tolerance stop (an iteration callback). Its data residuals:
+  //  - no robust loss: one block per frame holding the data term in square-root form, [r; ρ] with AᵀA
+  //    the built-in solver's Gauss-Newton matrix and Aᵀr its gradient (pivoted LDLᵀ), so Ceres minimises
+  //    the same cost with the same Gauss-Newton model at the size of the frame's parameters (3 V rows
+  //    per frame would make Ceres' J'J the bulk of the time: 8x the built-in solver on CesiumMan);
+  //  - a robust loss: one block per observation and frame (analytic Jacobian, the built-in solver's
+  //    derivatives) with the Ceres loss function and the confidence as ceres::ScaledLoss: Ceres' own
+  //    robust treatment (its Triggs correction included), at 13x the built-in solver's time.
+  // Rest and smoothness are NormalPrior / block-difference costs. Ceres keeps the limits by projecting
+  // its steps: with many limits active it may stop at a point the built-in active set improves on
+  // (tests/fitting/pose_backends_test.cc: 3-7 % lower RMSE for the built-in solver on frames posed far
+  // beyond ±0.2 rad limits).
   FitBackend backend = FitBackend::kBuiltin;
-  // Ceres' linear solver; unset: DENSE_NORMAL_CHOLESKY for one frame, SPARSE_NORMAL_CHOLESKY for windows.
+  // Ceres' linear solver; unset: SPARSE_NORMAL_CHOLESKY (measured: as fast as DENSE_NORMAL_CHOLESKY on
+  // one frame, and the only fast one for windows; DENSE_QR is 20x slower on a 30-frame window).
   std::optional<ceres::LinearSolverType> ceres_linear_solver;
   // Extra residuals (feet on the floor, symmetry, a learned prior), called once per window; they need
   // backend kCeres (Validate fails otherwise: the built-in solver has no ceres::Problem to add them to).
