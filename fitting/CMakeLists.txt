@@ -12,6 +12,7 @@ rigsolve_add_module(fitting
     src/weight_fit.cc
     src/weight_fit_qp.cc
     src/transform_fit.cc
+    src/transform_fit_ceres.cc
     src/decompose.cc
     src/decompose_hierarchy.cc
   PUBLIC_DEPS rigsolve::ik rigsolve::skin rigsolve::rig Ceres::ceres

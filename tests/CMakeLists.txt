@@ -158,6 +158,7 @@ rigsolve_add_test(fitting_test
     fitting/pose_backends_test.cc
     fitting/weight_fit_test.cc
     fitting/transform_fit_test.cc
+    fitting/transform_backends_test.cc
     fitting/decompose_test.cc
     fitting/generated_sequence_test.cc
     fitting/decompose_generated_test.cc

@@ -12,6 +12,7 @@
 
 #include "rigsolve/skin/dqs.h"
 #include "rigsolve/skin/rigid_stretch.h"
+#include "transform_fit_ceres.h"
 #include "weight_fit_common.h"
 
 namespace rigsolve {
@@ -94,6 +95,7 @@ struct Shared {
 struct FrameResult {
   double error_before = 0, error_after = 0, max_error = 0;  // Σ |·|² and max |·| over vertices
   int sweeps = 0, refine_iterations = 0;
+  std::string ceres_termination;  // on the Ceres backend
 };
 
 Vector3d Rest(const Shared& s, int v) { return s.p->rest->row(v).transpose(); }
@@ -418,6 +420,24 @@ int GramRefine(const Shared& s, const FrameGram& fg, int max_iterations, GramA* 
   return iterations;
 }
 
+int RefineOnCeres(const Shared& s, const Points3d& obs, std::vector<Bone>* bones, std::string* termination) {
+  std::vector<Matrix3d> r(s.nj);
+  std::vector<Vector3d> t(s.nj);
+  for (int j = 0; j < s.nj; ++j) { r[j] = (*bones)[j].r; t[j] = (*bones)[j].t; }
+  fit_internal::CeresTransformFrame frame;
+  frame.rest = s.p->rest;
+  frame.weights = s.p->weights;
+  frame.observed = &obs;
+  frame.confidence = s.p->confidence;
+  frame.free = s.free;
+  frame.method = s.o->method;
+  frame.max_iterations = s.o->max_refine_iterations;
+  const fit_internal::CeresTransformResult result = fit_internal::RefineTransformsWithCeres(frame, &r, &t);
+  for (int j = 0; j < s.nj; ++j) { (*bones)[j].r = r[j]; (*bones)[j].t = t[j]; }
+  *termination = result.termination;
+  return result.iterations;
+}
+
 FrameResult FitFrame(const Shared& s, int f, std::vector<Bone>* bones_out) {
   FrameResult res;
   const Points3d& obs = s.p->frames[f];
@@ -460,14 +480,31 @@ FrameResult FitFrame(const Shared& s, int f, std::vector<Bone>* bones_out) {
     if (prev - e <= s.o->sweep_tolerance * prev) break;
     prev = e;
   }
-  if (s.o->refine && s.nj <= kMaxRefineJoints && !dqs) res.refine_iterations = GramRefine(s, fg, s.o->max_refine_iterations, &a);
+  const bool refine = s.o->refine && s.nj <= kMaxRefineJoints;
+  const bool on_ceres = s.o->backend == FitBackend::kCeres;
+  if (refine && !dqs && !on_ceres) res.refine_iterations = GramRefine(s, fg, s.o->max_refine_iterations, &a);
   FromCentred(s, fg, a, &bones);
-  if (s.o->refine && s.nj <= kMaxRefineJoints && dqs) {
+  if (refine && on_ceres) {
+    res.refine_iterations = RefineOnCeres(s, obs, &bones, &res.ceres_termination);
+  } else if (refine && dqs) {
     const double scale = internal::BoundingBoxDiagonal(*s.p->rest);
     res.refine_iterations = RefineDqs(s, obs, scale > 0 ? scale : 1.0, &bones);
   }
   res.error_after = FrameError(s, obs, bones, dqs, &res.max_error, false);
   return res;
+}
+
+// "CONVERGENCE: 12, NO_CONVERGENCE: 1" over the frames, in order of first appearance; empty off Ceres.
+std::string CeresTerminations(const std::vector<FrameResult>& results) {
+  std::vector<std::pair<std::string, int>> counts;
+  for (const FrameResult& r : results) {
+    if (r.ceres_termination.empty()) continue;
+    auto it = std::find_if(counts.begin(), counts.end(), [&](const auto& c) { return c.first == r.ceres_termination; });
+    if (it == counts.end()) counts.push_back({r.ceres_termination, 1}); else ++it->second;
+  }
+  std::string out;
+  for (const auto& [name, n] : counts) out += (out.empty() ? "" : ", ") + name + ": " + std::to_string(n);
+  return out;
 }
 
 }  // namespace
@@ -520,6 +557,7 @@ Status ValidateTransformFit(const TransformFitProblem& p, const TransformFitOpti
     }
     if (p.initial.empty()) return InvalidArgument(Prefix() + "locked_joints needs initial transforms");
   }
+  if (o.backend != FitBackend::kBuiltin && o.backend != FitBackend::kCeres) return InvalidArgument(Prefix() + "backend must be builtin or ceres");
   if (o.method != SkinningMethod::kLbs && o.method != SkinningMethod::kDqs) {
     return InvalidArgument(Prefix() + "method " + SkinningMethodName(o.method) + " is not supported (lbs or dqs)");
   }
@@ -621,6 +659,7 @@ Status FitTransforms(const TransformFitProblem& problem, const TransformFitOptio
     rep.sweeps += results[f].sweeps;
     rep.refine_iterations += results[f].refine_iterations;
   }
+  rep.ceres_terminations = CeresTerminations(results);
   rep.rmse_before = std::sqrt(before / (static_cast<double>(s.nv) * nf));
   rep.rmse_after = std::sqrt(after / (static_cast<double>(s.nv) * nf));
   return finish(Status::Ok());

@@ -44,8 +44,10 @@
 #include <cstdint>
 #include <functional>
 #include <span>
+#include <string>
 #include <vector>
 
+#include "rigsolve/fitting/fit_backend.h"
 #include "rigsolve/rig/status.h"
 #include "rigsolve/rig/types.h"
 #include "rigsolve/skin/skin_mesh.h"
@@ -74,6 +76,11 @@ struct TransformFitOptions {
   bool refine = true;              // LM over all bones after the sweeps (J <= kMaxRefineJoints)
   int max_refine_iterations = 20;  // >= 1
   int num_threads = 1;             // >= 1, over frames
+  // The refinement's solver: kBuiltin (the default; LBS in Gram form, DQS by central differences) or
+  // kCeres (per frame a ceres::Problem: a quaternion block on ceres::EigenQuaternionManifold and a
+  // translation block per bone, one autodiff residual block per vertex through the LBS / DQS templates;
+  // its iteration budget is max_refine_iterations). The sweeps before it are the same.
+  FitBackend backend = FitBackend::kBuiltin;
   ParallelRunner* runner = nullptr;
   std::function<bool(double)> progress;  // fraction of frames done; false cancels (kFailedPrecondition)
 };
@@ -88,6 +95,8 @@ struct TransformFitReport {
   int sweeps = 0;                          // SSDR sweeps, summed over frames
   int refine_iterations = 0;               // LM iterations, summed over frames
   int num_unsupported_joints = 0;          // joints influencing no vertex (kept at their start)
+  // On Ceres: frames per termination type, e.g. "CONVERGENCE: 12, NO_CONVERGENCE: 1"; else empty.
+  std::string ceres_terminations;
 };
 
 // Fails with kInvalidArgument, naming the item, when: rest is null or empty; weights is null, has other
