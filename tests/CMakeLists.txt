@@ -156,12 +156,13 @@ rigsolve_add_test(fitting_test
     fitting/pose_fit_morph_test.cc
     fitting/pose_costs_test.cc
     fitting/pose_backends_test.cc
+    fitting/weight_costs_test.cc
     fitting/weight_fit_test.cc
     fitting/transform_fit_test.cc
     fitting/decompose_test.cc
     fitting/generated_sequence_test.cc
     fitting/decompose_generated_test.cc
-  LIBS rigsolve::fitting rigsolve::io Ceres::ceres)
+  LIBS rigsolve::fitting rigsolve::io Ceres::ceres GTest::gmock)
 # The pose-fit tests also drive the internal problem (fitting/src/pose_fit_problem.h) directly.
 target_include_directories(fitting_test PRIVATE ${PROJECT_SOURCE_DIR}/fitting/src)
 

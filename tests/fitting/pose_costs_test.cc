@@ -7,6 +7,7 @@
 
 #include <random>
 
+#include "common/gradient_check.h"
 #include "common/test_rigs.h"
 #include "pose_fit_problem.h"
 #include "rigsolve/fitting/pose_costs.h"
@@ -19,6 +20,7 @@
 namespace rigsolve {
 namespace {
 
+using testing::ExpectGradientMatches;
 using testing::RandomVector;
 
 // A 6-joint chain with random rest locals (non-uniform scale when `scaled`), one joint of each model.
@@ -81,31 +83,6 @@ std::vector<std::vector<double>> RandomBlocks(const PoseBlocks& blocks, std::mt1
     for (int k = 0; k < blocks.block_size(b); ++k) out[b][k] = std::clamp(out[b][k], blocks.lower_bound(b, k), blocks.upper_bound(b, k));
   }
   return out;
-}
-
-// The checker's numeric derivative is Ridders' extrapolation from steps of `ridders_step` times the
-// parameter (Ceres' default 1e-2): probes near a discontinuity need a smaller one. Entries are compared
-// to `precision` (1 + |numeric|): the checker's own test is relative only, which fails on entries that
-// are zero to rounding (1e-17 against 1e-16).
-void ExpectGradientMatches(const ceres::CostFunction& cost, const std::vector<double*>& params, double precision,
-                           const std::string& what, double ridders_step = 1e-2) {
-  ceres::NumericDiffOptions numeric;
-  numeric.ridders_relative_initial_step_size = ridders_step;
-  ceres::GradientChecker checker(&cost, static_cast<const std::vector<const ceres::Manifold*>*>(nullptr), numeric);
-  ceres::GradientChecker::ProbeResults results;
-  checker.Probe(params.data(), precision, &results);
-  ASSERT_TRUE(results.return_value) << what << ": the cost function failed";
-  ASSERT_EQ(results.jacobians.size(), params.size());
-  for (size_t b = 0; b < params.size(); ++b) {
-    const Eigen::MatrixXd& user = results.jacobians[b];
-    const Eigen::MatrixXd& num = results.numeric_jacobians[b];
-    for (Eigen::Index r = 0; r < user.rows(); ++r) {
-      for (Eigen::Index c = 0; c < user.cols(); ++c) {
-        EXPECT_NEAR(user(r, c), num(r, c), precision * (1 + std::abs(num(r, c))))
-            << what << ", block " << b << " (" << r << ", " << c << ")";
-      }
-    }
-  }
 }
 
 struct MethodCase {
