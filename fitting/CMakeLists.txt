@@ -11,6 +11,7 @@ rigsolve_add_module(fitting
     src/fit_backend.cc
     src/weight_fit.cc
     src/weight_fit_qp.cc
+    src/weight_fit_ceres.cc
     src/weight_costs.cc
     src/transform_fit.cc
     src/decompose.cc

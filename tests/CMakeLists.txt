@@ -157,6 +157,7 @@ rigsolve_add_test(fitting_test
     fitting/pose_costs_test.cc
     fitting/pose_backends_test.cc
     fitting/weight_costs_test.cc
+    fitting/weight_backends_test.cc
     fitting/weight_fit_test.cc
     fitting/transform_fit_test.cc
     fitting/decompose_test.cc

@@ -3,6 +3,8 @@
 #include "rigsolve/fitting/weight_fit.h"
 
 #include <algorithm>
+#include <array>
+#include <cassert>
 #include <chrono>
 #include <cmath>
 #include <numeric>
@@ -11,6 +13,7 @@
 
 #include "rigsolve/skin/dqs.h"
 #include "rigsolve/skin/lbs.h"
+#include "weight_fit_ceres.h"
 #include "weight_fit_common.h"
 
 namespace rigsolve {
@@ -132,6 +135,13 @@ Status ValidateWeightFit(const WeightFitProblem& p, const WeightFitOptions& o) {
   if (o.max_dqs_iterations < 1) {
     return InvalidArgument("FitWeights: max_dqs_iterations is " + std::to_string(o.max_dqs_iterations) + "; expected >= 1");
   }
+  if (o.max_ceres_iterations < 1) {
+    return InvalidArgument("FitWeights: max_ceres_iterations is " + std::to_string(o.max_ceres_iterations) +
+                           "; expected >= 1");
+  }
+  if (o.backend != FitBackend::kBuiltin && o.backend != FitBackend::kCeres) {
+    return InvalidArgument("FitWeights: backend is not builtin or ceres");
+  }
   if (o.num_threads < 1) return InvalidArgument("FitWeights: num_threads is " + std::to_string(o.num_threads) + "; expected >= 1");
   // Joints, weights, locks, candidates.
   std::vector<uint8_t> mask(nj, 1);
@@ -214,6 +224,9 @@ struct Fit {
   std::vector<int> iterations;
   std::vector<uint8_t> degenerate, pruned;
   std::vector<double> rigid_error;  // best single joint's Σ_f |M_j p − o|², first pass
+  // Ceres backend: solves per termination (converged, no convergence, other) and the last BriefReport.
+  std::vector<std::array<int, 3>> ceres_ends;
+  std::vector<std::string> ceres_brief;
   double lambda = 0;
 
   double Confidence(int v) const { return p->confidence.empty() ? 1.0 : p->confidence[v]; }
@@ -662,6 +675,84 @@ void SolveDqsVertex(Fit& fit, int v, bool smooth) {
   WriteState(fit, v, set, w, ws);
 }
 
+// Ceres backend: weights this small at the end are zero (SimplexManifold approaches zero only linearly).
+constexpr double kCeresZeroWeight = 1e-9;
+
+// Ceres backend: solves vertex v's terms over `set` (indices into ws.allowed) from `start`, records the
+// termination; returns the row and whether the solve ended other than converged.
+bool CeresSolveOn(Fit& fit, int v, bool dqs, const VertexTerms& terms, const Workspace& ws,
+                  const std::vector<int>& set, const VectorXd& start, VectorXd* w) {
+  const int n = static_cast<int>(set.size());
+  std::vector<int> joints(n);
+  VectorXd wbar(n);
+  for (int i = 0; i < n; ++i) {
+    joints[i] = ws.allowed[set[i]];
+    wbar(i) = PriorWeight(ws, joints[i]);
+  }
+  const Eigen::Vector3d p = fit.p->rest->row(v).transpose();
+  const std::span<const double> obs(ws.obs.data(), static_cast<size_t>(ws.obs.size()));
+  const internal::SubsetResidual data = [&](std::span<const int> positions) {
+    std::vector<int> sub(positions.size());
+    for (size_t i = 0; i < positions.size(); ++i) sub[i] = joints[positions[i]];
+    Result<WeightVertexResidual> r = dqs ? WeightVertexResidual::Dqs(fit.splits, fit.nj, sub, p, obs, terms.alpha)
+                                         : WeightVertexResidual::Lbs(fit.p->skinning, sub, p, obs, terms.alpha);
+    assert(r.ok());  // allowed joints, 3F observed values: validated inputs
+    return std::move(*r);
+  };
+  const internal::CeresVertexResult r =
+      internal::SolveVertexOnCeres(data, start, terms.rho, wbar, fit.o->max_ceres_iterations);
+  *w = r.w;
+  for (int i = 0; i < n; ++i) {
+    if ((*w)(i) < kCeresZeroWeight) (*w)(i) = 0;
+  }
+  fit.iterations[v] += r.iterations;
+  if (r.brief.empty()) return false;  // one weight: nothing solved
+  const int end = r.termination == ceres::CONVERGENCE ? 0 : r.termination == ceres::NO_CONVERGENCE ? 1 : 2;
+  ++fit.ceres_ends[v][end];
+  fit.ceres_brief[v] = r.brief;
+  return end != 0;
+}
+
+// The Ceres backend's solve of vertex v (WeightFitOptions::backend): the built-in start set, a Ceres solve
+// on the simplex, then at most k weights (the k largest, solved again).
+void SolveCeresVertex(Fit& fit, int v, bool first_pass, bool smooth, bool dqs) {
+  Workspace& ws = ThreadWorkspace();
+  VertexTerms terms;
+  const double raw = PrepareVertex(fit, v, smooth, ws, &terms);
+  if (terms.alpha == 0 && terms.rho == 0) {  // nothing to fit: the built-in rule (initial row or best joint)
+    if (first_pass) SolveLbsVertex(fit, v, first_pass, smooth);
+    return;
+  }
+  if (first_pass) fit.rigid_error[v] = raw;
+  std::vector<int> set;
+  VectorXd w;
+  StartSet(fit, v, first_pass, ws, &set, &w);
+  const int n = static_cast<int>(set.size());
+  if (w.size() != n) w = VectorXd::Constant(n, 1.0 / n);  // no start row: the uniform one
+  bool bad = CeresSolveOn(fit, v, dqs, terms, ws, set, w, &w);
+  std::vector<int> order(n);
+  std::iota(order.begin(), order.end(), 0);
+  std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return w(a) > w(b); });
+  if (n > fit.k && w(order[fit.k]) > 0) {
+    fit.pruned[v] = 1;
+    std::vector<int> kept(fit.k);
+    VectorXd kept_start(fit.k);
+    for (int i = 0; i < fit.k; ++i) {
+      kept[i] = set[order[i]];
+      kept_start(i) = w(order[i]);
+    }
+    kept_start /= kept_start.sum();
+    bad |= CeresSolveOn(fit, v, dqs, terms, ws, kept, kept_start, &w);
+    set = std::move(kept);
+  }
+  if (dqs) {
+    fit.degenerate[v] |= bad;
+  } else {
+    fit.degenerate[v] = bad;
+  }
+  WriteState(fit, v, set, w, ws);
+}
+
 // CSR adjacency of the triangles' edges (unique, sorted).
 void BuildAdjacency(std::span<const uint32_t> tris, int nv, std::vector<int>* begin, std::vector<int>* adj) {
   std::vector<std::pair<int, int>> edges;
@@ -766,6 +857,19 @@ double StateRmse(const Fit& fit, internal::StagedLoop& loop) {
   return std::sqrt(std::accumulate(sum.begin(), sum.end(), 0.0) / (static_cast<double>(fit.nv) * fit.nf));
 }
 
+// The Ceres fields of the report: termination counts, and the brief report of the vertex with the most
+// iterations (a serial pass: the same for any thread count).
+void ReportCeres(const Fit& fit, WeightFitReport* rep) {
+  int hardest = -1;
+  for (int v = 0; v < fit.nv; ++v) {
+    rep->ceres_converged += fit.ceres_ends[v][0];
+    rep->ceres_no_convergence += fit.ceres_ends[v][1];
+    rep->ceres_failed += fit.ceres_ends[v][2];
+    if (!fit.ceres_brief[v].empty() && (hardest < 0 || fit.iterations[v] > fit.iterations[hardest])) hardest = v;
+  }
+  if (hardest >= 0) rep->ceres_report = "vertex " + std::to_string(hardest) + ": " + fit.ceres_brief[hardest];
+}
+
 }  // namespace
 
 Status FitWeights(const WeightFitProblem& problem, const WeightFitOptions& options, SkinWeights* weights,
@@ -815,6 +919,11 @@ Status FitWeights(const WeightFitProblem& problem, const WeightFitOptions& optio
   fit.degenerate.assign(fit.nv, 0);
   fit.pruned.assign(fit.nv, 0);
   fit.rigid_error.assign(fit.nv, 0.0);
+  const bool ceres = options.backend == FitBackend::kCeres;
+  if (ceres) {
+    fit.ceres_ends.assign(fit.nv, {0, 0, 0});
+    fit.ceres_brief.assign(fit.nv, std::string());
+  }
   for (int v = 0; v < fit.nv; ++v) {
     if (problem.locked.empty() || !problem.locked[v]) continue;
     fit.locked[v] = 1;
@@ -841,7 +950,12 @@ Status FitWeights(const WeightFitProblem& problem, const WeightFitOptions& optio
 
   // Pass 1: LBS, independent vertices.
   if (!loop.ForEach(fit.nv, 1.0, [&](int v) {
-        if (!fit.locked[v]) SolveLbsVertex(fit, v, /*first_pass=*/true, /*smooth=*/false);
+        if (fit.locked[v]) return;
+        if (ceres) {
+          SolveCeresVertex(fit, v, /*first_pass=*/true, /*smooth=*/false, /*dqs=*/false);
+        } else {
+          SolveLbsVertex(fit, v, /*first_pass=*/true, /*smooth=*/false);
+        }
       })) {
     rep.termination = WeightFitTermination::kCancelled;
     return finish(Status(StatusCode::kFailedPrecondition,
@@ -850,7 +964,12 @@ Status FitWeights(const WeightFitProblem& problem, const WeightFitOptions& optio
   // Pass 2: DQS from the LBS answer.
   if (dqs) {
     loop.ForEach(fit.nv, dqs_cost, [&](int v) {
-      if (!fit.locked[v]) SolveDqsVertex(fit, v, /*smooth=*/false);
+      if (fit.locked[v]) return;
+      if (ceres) {
+        SolveCeresVertex(fit, v, /*first_pass=*/false, /*smooth=*/false, /*dqs=*/true);
+      } else {
+        SolveDqsVertex(fit, v, /*smooth=*/false);
+      }
     });
   }
   // Smoothing sweeps.
@@ -872,7 +991,9 @@ Status FitWeights(const WeightFitProblem& problem, const WeightFitOptions& optio
           const int old_n = fit.counts[v];
           std::copy_n(&fit.joints[base], fit.k, old_j);
           std::copy_n(&fit.weights[base], fit.k, old_w);
-          if (dqs) {
+          if (ceres) {
+            SolveCeresVertex(fit, v, /*first_pass=*/false, /*smooth=*/true, dqs);
+          } else if (dqs) {
             SolveDqsVertex(fit, v, /*smooth=*/true);
           } else {
             SolveLbsVertex(fit, v, /*first_pass=*/false, /*smooth=*/true);
@@ -928,6 +1049,8 @@ Status FitWeights(const WeightFitProblem& problem, const WeightFitOptions& optio
   rep.rmse_after = std::sqrt(total_after / samples);
   rep.rmse_before = std::sqrt(total_before / samples);
   rep.sweep_rmse.push_back(rep.rmse_after);
+  rep.backend = options.backend;
+  if (ceres) ReportCeres(fit, &rep);
   *weights = std::move(out);
   return finish(Status::Ok());
 }

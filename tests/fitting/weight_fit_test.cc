@@ -12,6 +12,7 @@
 #include "common/test_rigs.h"
 #include "common/test_weights.h"
 #include "fitting/fit_fixtures.h"
+#include "fitting/weight_fit_fixtures.h"
 #include "rigsolve/skin/dqs.h"
 
 namespace rigsolve {
@@ -20,6 +21,10 @@ namespace {
 using testing::DenseWeights;
 using testing::FitScene;
 using testing::MakeFitScene;
+using testing::MakeNoisyTube;
+using testing::NoisyTube;
+using testing::ProblemForTube;
+using testing::Roughness;
 
 WeightFitProblem ProblemFor(const FitScene& s) {
   WeightFitProblem p;
@@ -259,53 +264,6 @@ TEST(WeightFitResult, CandidatesRestrictEachVertex) {
       }
     }
   }
-}
-
-// A tube on a chain with smooth weights, LBS frames plus noise.
-struct NoisyTube {
-  testing::Tube tube;
-  Skeleton skeleton = testing::Chain(4, 1.0);
-  SkinWeights truth;
-  std::vector<std::vector<Affine3<double>>> skinning;
-  std::vector<Points3d> frames;
-};
-
-NoisyTube MakeNoisyTube(double noise) {
-  NoisyTube t;
-  t.tube = testing::MakeTube(4.0, 0.3, 24, 12, false);
-  t.truth = testing::ChainWeights(t.tube.positions, 4, 1.0);
-  std::mt19937 rng(11);
-  std::normal_distribution<double> n01(0, noise);
-  for (int f = 0; f < 8; ++f) {
-    t.skinning.push_back(testing::RandomPoseSkinning(t.skeleton, 0.6, 0.2, rng));
-    SkinMeshInput in;
-    in.skinning = t.skinning.back();
-    in.rest = &t.tube.positions;
-    in.weights = &t.truth;
-    Points3d out, normals;
-    EXPECT_TRUE(SkinMesh(in, &out, &normals).ok());
-    for (int i = 0; i < out.size(); ++i) out.data()[i] += n01(rng);
-    t.frames.push_back(out);
-  }
-  return t;
-}
-
-WeightFitProblem ProblemForTube(const NoisyTube& t) {
-  WeightFitProblem p;
-  p.rest = &t.tube.positions;
-  p.skinning = t.skinning;
-  p.frames = t.frames;
-  p.triangles = t.tube.triangles;
-  return p;
-}
-
-double Roughness(const SkinWeights& w, std::span<const uint32_t> tris, int joints) {
-  const Eigen::MatrixXd d = DenseWeights(w, joints);
-  double r = 0;
-  for (size_t i = 0; i < tris.size(); i += 3) {
-    for (int e = 0; e < 3; ++e) r += (d.row(tris[i + e]) - d.row(tris[i + (e + 1) % 3])).squaredNorm();
-  }
-  return r;
 }
 
 TEST(WeightFitResult, SmoothnessReducesRoughnessOnNoisyData) {

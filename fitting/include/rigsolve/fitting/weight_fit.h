@@ -10,6 +10,7 @@
 //   WeightFitOptions options;                      // LBS, 4 influences, no smoothness, 1 thread
 //   options.method = SkinningMethod::kDqs;
 //   options.smoothness = 1e-4;
+//   options.backend = FitBackend::kCeres;         // optional: Ceres per vertex (default kBuiltin)
 //   SkinWeights weights;
 //   WeightFitReport report;
 //   RIGSOLVE_RETURN_IF_ERROR(FitWeights(problem, options, &weights, &report));
@@ -69,6 +70,7 @@
 
 #include <Eigen/Core>
 
+#include "rigsolve/fitting/fit_backend.h"
 #include "rigsolve/rig/status.h"
 #include "rigsolve/rig/types.h"
 #include "rigsolve/skin/rigid_stretch.h"
@@ -106,6 +108,24 @@ struct WeightFitOptions {
   int max_sweeps = 20;           // Gauss–Seidel sweeps when smoothing (>= 1)
   double sweep_tolerance = 1e-6; // stop sweeping when no weight changes by more than this
   int max_dqs_iterations = 30;   // LM iterations per vertex and DQS solve (>= 1)
+  // kBuiltin (the algorithms above) or kCeres: per vertex, ceres::Problems over its weight row on the
+  // SimplexManifold (weight_costs.h: w = u ∘ u, u on the unit sphere) with the residual
+  // MakeWeightVertexCost (LBS or DQS) scaled by sqrt(c_v / (F s²)), solved by Ceres' Levenberg-Marquardt.
+  // Support: the built-in solver's first candidate set (the m best single joints plus the current or
+  // initial joints, within candidates and joint_mask); the built-in pricing of joints outside it is not
+  // done, so such a joint never gets weight. On the manifold a weight can approach zero only linearly,
+  // so the solves run inside an outer active-set loop (weights below 1e-3 re-solved at zero, dropped
+  // ones re-admitted by their multipliers; fitting/src/weight_fit_ceres.h), which ends on exact zeros.
+  // DQS runs an LBS pass first, as the built-in path does, then DQS from it (no second start from
+  // `initial`). More than k non-zero: the k largest kept, renormalised, and solved again (no swap
+  // search). Smoothness: the same coloured Gauss-Seidel sweeps, each vertex's problem gaining
+  // ρ |w − w̄|² as a ceres::NormalPrior (per-vertex problems keep the fixed order, so the answer does not
+  // depend on the thread count; one problem over every vertex would need Ceres' own threads and lose the
+  // colouring's parallel loop). Locks, joint_mask, candidates and confidences as above. Slower than
+  // kBuiltin (autodiff solves per vertex and stage; see report.time_seconds); it checks the built-in
+  // solver and shows the residuals in use.
+  FitBackend backend = FitBackend::kBuiltin;
+  int max_ceres_iterations = 100;  // per vertex and Ceres solve (>= 1)
   bool report_rmse_before = true;  // false: report.rmse_before is 0 (saves a pass over every vertex and frame)
   int num_threads = 1;           // >= 1; a pool of this size is made per call unless `runner` is set
   ParallelRunner* runner = nullptr;  // optional: run on this pool (num_threads tasks at a time)
@@ -144,6 +164,13 @@ struct WeightFitReport {
   int num_degenerate = 0;        // vertices whose fit was not unique or hit an iteration cap (see above)
   int num_pruned = 0;            // vertices whose best weights had more than k non-zero, before pruning
   int num_locked = 0;
+  FitBackend backend = FitBackend::kBuiltin;  // the solver that ran
+  // On Ceres: how many per-vertex solves ended CONVERGENCE, NO_CONVERGENCE (max_ceres_iterations hit:
+  // the vertex counts as degenerate) or otherwise (FAILURE, ...), over every stage; and the
+  // Solver::Summary::BriefReport() of the last solve of the vertex with the most Ceres iterations
+  // (the lowest index on ties). Zero and empty on the built-in solver.
+  int ceres_converged = 0, ceres_no_convergence = 0, ceres_failed = 0;
+  std::string ceres_report;
 };
 
 // Fails with kInvalidArgument, naming the item, when:
@@ -153,7 +180,8 @@ struct WeightFitReport {
 //    negative, or confidence is neither empty nor V long;
 //  - triangles is not a multiple of 3 long or holds an index >= V;
 //  - method is not kLbs or kDqs; max_influences is not in [1, 8]; num_candidates < 0 or in [1, k);
-//    smoothness is negative or not finite; max_sweeps or max_dqs_iterations < 1; num_threads < 1;
+//    smoothness is negative or not finite; max_sweeps, max_dqs_iterations or max_ceres_iterations < 1;
+//    num_threads < 1; backend is not kBuiltin or kCeres;
 //    sweep_tolerance negative or not finite;
 //  - joint_mask is neither empty nor J long, or excludes every joint;
 //  - initial is not V rows or fails Validate(J); locked is neither empty nor V long; a vertex is locked
