@@ -121,6 +121,25 @@ def main():
         check("fit-weights: no COLOR_0 without --error-colors", "COLOR_0" not in glb_attributes(fw), str(glb_attributes(fw)))
         e, err = playback(fw, "fw_play")
         check("fit-weights playback reproduces the frames", e < 1e-5, f"{e} {err}")
+        check("fit-weights report names the backend", r["backend"] == "builtin" and "backend builtin" in so, so)
+        # --backend ceres: the same weights (both within 1e-4 of the file's, as the builtin ones are) and RMSE.
+        fwc = os.path.join(out, "fit_weights_ceres.glb")
+        rep_c = os.path.join(out, "fit_weights_ceres.json")
+        rc, so, err = run(args.rigsolve, "fit-weights", model, "--frames", os.path.join(frames_dir, "*.obj"),
+                          "--fps", str(FPS), "--backend", "ceres", "-o", fwc, "--report", rep_c)
+        check("fit-weights --backend ceres runs", rc == 0 and os.path.exists(fwc), err)
+        if rc == 0:
+            rcj = json.load(open(rep_c))
+            cc = rcj["compare_file_weights"]
+            check("fit-weights --backend ceres matches the builtin result",
+                  rcj["backend"] == "ceres" and "backend ceres" in so and "ceres:" in so and
+                  rcj["ceres"]["converged"] > 0 and rcj["ceres"]["failed"] == 0 and
+                  cc["max_abs_difference"] < 1e-4 and cc["same_dominant_joint_fraction"] == 1.0 and
+                  rcj["rmse_relative"] < 1e-5 and abs(rcj["rmse"] - r["rmse"]) <= 1e-6 * r["diagonal"],
+                  json.dumps({"compare": cc, "ceres": rcj.get("ceres"), "rmse": rcj["rmse"], "builtin_rmse": r["rmse"]}))
+        rc, _, err = run(args.rigsolve, "fit-weights", model, "--frames", os.path.join(frames_dir, "*.obj"),
+                         "--backend", "tiny", "-o", os.path.join(out, "bad.glb"))
+        check("fit-weights --backend tiny is refused", rc != 0 and "tiny" in err, err)
     # With smoothing: the RMSE after the first pass, then after each sweep; the error map on request.
     fws = os.path.join(out, "fit_weights_smooth.glb")
     rep_s = os.path.join(out, "fit_weights_smooth.json")

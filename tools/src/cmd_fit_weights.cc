@@ -1,12 +1,15 @@
 // rigsolve fit-weights MODEL.glb --frames 'DIR/*.obj' [--animation N|NAME] [--method lbs|dqs] [--fps 30]
-//   [--max-influences 4] [--smooth 1e-4] [--threads N] -o OUT.glb [--report R.json] [--error-colors]
+//   [--max-influences 4] [--smooth 1e-4] [--backend builtin|ceres] [--threads N] -o OUT.glb [--report R.json]
+//   [--error-colors]
 //
 // Skinning weights (fitting/weight_fit.h) from the model's skeleton, its animation sampled at i / fps
 // for OBJ frame i, and the observed frames (in the vertex order `rigsolve pose -o OUT.obj` writes, see
 // io/mesh_sequence.h). Writes the model with the fitted weights (k > 4 as two JOINTS/WEIGHTS sets) and its
 // animation, so that `rigsolve pose OUT.glb --times 0:(F-1)/fps:1/fps` reproduces the frames. The file's
 // own weights are the fit's start; the fitted ones are compared with them (CompareWeights, and the RMSE
-// each gives on the frames). --error-colors adds the per-vertex RMSE as COLOR_0 (ErrorColors).
+// each gives on the frames). --error-colors adds the per-vertex RMSE as COLOR_0 (ErrorColors). --backend
+// ceres solves each vertex as a ceres::Problem (WeightFitOptions::backend); the summary names the backend
+// and, on Ceres, its termination counts.
 #include <chrono>
 #include <cstdio>
 #include <string>
@@ -84,6 +87,7 @@ int RunFitWeights(const FitWeightsOptions& options) {
   fit.max_influences = options.max_influences;
   fit.smoothness = options.smooth;
   fit.num_threads = options.threads;
+  fit.backend = *ParseFitBackend(options.backend);  // CLI11 checked the spelling
   ProgressBar bar("fit-weights: vertices");
   fit.progress = [&](double done) {
     bar.Update(static_cast<int>(done * 1000), 1000);
@@ -94,9 +98,15 @@ int RunFitWeights(const FitWeightsOptions& options) {
   if (Status s = FitWeights(problem, fit, &weights, &report); !s.ok()) return Fail(options.file + ": " + s.message());
   bar.Update(1000, 1000, "done");
   const double diagonal = report.bbox_diagonal > 0 ? report.bbox_diagonal : 1.0;
-  std::printf("fit-weights: %d vertices, %d frames, %s, rmse %.3g -> %.3g (%.3g of the diagonal), max %.3g, %s, %.2f s\n",
-              nv, nf, options.method.c_str(), report.rmse_before, report.rmse_after, report.rmse_after / diagonal,
-              report.max_error, WeightFitTerminationName(report.termination), report.time_seconds);
+  std::printf("fit-weights: %d vertices, %d frames, %s, backend %s, rmse %.3g -> %.3g (%.3g of the diagonal), max %.3g, "
+              "%s, %.2f s\n",
+              nv, nf, options.method.c_str(), FitBackendName(report.backend), report.rmse_before, report.rmse_after,
+              report.rmse_after / diagonal, report.max_error, WeightFitTerminationName(report.termination),
+              report.time_seconds);
+  if (report.backend == FitBackend::kCeres) {
+    std::printf("fit-weights: ceres: %d solves converged, %d no convergence, %d failed; %s\n", report.ceres_converged,
+                report.ceres_no_convergence, report.ceres_failed, report.ceres_report.c_str());
+  }
   const WeightComparison compare = CompareWeights(weights, model->mesh.weights, skeleton.num_joints());
   std::printf("fit-weights: against the file's weights: |dw| mean %.3g, max %.3g (dense %d x %d), row L1 mean %.3g, "
               "same dominant joint at %.1f%% of vertices; rmse file %.3g, fitted %.3g\n",
@@ -136,7 +146,8 @@ int RunFitWeights(const FitWeightsOptions& options) {
         {"rmse_file_weights", report.rmse_before}, {"rmse_fitted", report.rmse_after},
         {"rmse_file_weights_relative", report.rmse_before / diagonal}, {"rmse_fitted_relative", report.rmse_after / diagonal}};
     nlohmann::json json = {{"model", options.file}, {"frames", seq->files.size()}, {"vertices", nv},
-                           {"method", options.method}, {"max_influences", options.max_influences},
+                           {"method", options.method}, {"backend", FitBackendName(report.backend)},
+                           {"max_influences", options.max_influences},
                            {"smooth", options.smooth}, {"fps", options.fps}, {"diagonal", report.bbox_diagonal},
                            {"rmse_before", report.rmse_before}, {"rmse", report.rmse_after},
                            {"rmse_relative", report.rmse_after / diagonal}, {"max_error", report.max_error},
@@ -146,6 +157,10 @@ int RunFitWeights(const FitWeightsOptions& options) {
                            {"compare_file_weights", compare_json},
                            {"timings", {{"fit_seconds", report.time_seconds}, {"total_seconds", seconds}}},
                            {"vertex_rmse", report.vertex_rmse}};
+    if (report.backend == FitBackend::kCeres) {
+      json["ceres"] = {{"converged", report.ceres_converged}, {"no_convergence", report.ceres_no_convergence},
+                       {"failed", report.ceres_failed}, {"report", report.ceres_report}};
+    }
     json["output_losses"] = LossesJson(losses);
     if (Status s = WriteJsonReport(options.report, inputs, json); !s.ok()) return Fail(s.message());
   }

@@ -89,6 +89,7 @@ struct FitWeightsOptions {
   double fps = 30;
   int max_influences = 4;
   double smooth = 0;
+  std::string backend = "builtin";  // builtin | ceres
   int threads = 1;
   std::string output;               // OUT.glb
   std::string report;               // R.json, optional

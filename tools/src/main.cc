@@ -161,6 +161,10 @@ int main(int argc, char** argv) {
   fit_weights_cmd->add_option("--fps", fit_weights.fps, "Frames per second of the OBJ sequence")->check(Positive())->capture_default_str();
   fit_weights_cmd->add_option("--max-influences", fit_weights.max_influences, "Influences per vertex")->check(CLI::Range(1, 8))->capture_default_str();
   fit_weights_cmd->add_option("--smooth", fit_weights.smooth, "Laplacian smoothness weight")->check(NonNegative())->capture_default_str();
+  fit_weights_cmd->add_option("--backend", fit_weights.backend,
+                              "builtin: rigsolve's active-set / Levenberg-Marquardt solvers (faster); ceres: a ceres::Problem "
+                              "per vertex on the simplex manifold")
+      ->check(CLI::IsMember({"builtin", "ceres"}))->capture_default_str();
   fit_weights_cmd->add_option("--threads", fit_weights.threads, "Threads")->check(Positive())->capture_default_str();
   fit_weights_cmd->add_option("-o,--output", fit_weights.output, "OUT.glb: the model with the fitted weights")->required();
   fit_weights_cmd->add_option("--report", fit_weights.report, "R.json: per-sweep RMSE, per-vertex error, the file's weights compared, timings");
