@@ -1046,6 +1046,12 @@ class WeightFitReport:
     num_degenerate: int
     num_pruned: int
     num_locked: int
+    @property
+    def backend(self) -> Literal["builtin", "ceres"]: ...
+    ceres_converged: int
+    ceres_no_convergence: int
+    ceres_failed: int
+    ceres_report: str
 
 class TransformFitReport:
     """fit_transforms' outcome; errors in metres."""
@@ -1075,6 +1081,8 @@ def fit_weights(
     max_sweeps: int = 20,
     sweep_tolerance: float = 1e-06,
     max_dqs_iterations: int = 30,
+    backend: Literal["builtin", "ceres"] = "builtin",
+    max_ceres_iterations: int = 100,
     report_rmse_before: bool = True,
     num_threads: int = 1,
     triangles: npt.ArrayLike | None = None,

@@ -42,6 +42,9 @@ const OptionTable<WeightFitOptions>& WeightTable() {
           .Add("max_sweeps", &O::max_sweeps, ">= 1 Gauss-Seidel sweeps when smoothing")
           .Add("sweep_tolerance", &O::sweep_tolerance, "stop sweeping when no weight changes by more")
           .Add("max_dqs_iterations", &O::max_dqs_iterations, ">= 1 LM iterations per vertex and DQS solve")
+          .AddEnum("backend", &O::backend, {{"builtin", FitBackend::kBuiltin}, {"ceres", FitBackend::kCeres}},
+                   "the solver: 'builtin' (rigsolve's active set / LM, faster) or 'ceres' (a ceres::Problem per vertex)")
+          .Add("max_ceres_iterations", &O::max_ceres_iterations, ">= 1 Ceres iterations per vertex and solve")
           .Add("report_rmse_before", &O::report_rmse_before, "False: report.rmse_before is 0 (saves a pass)")
           .AddCustom(
               "num_threads", "int: >= 1, or 0 for every core", [](O& o, py::handle v) { o.num_threads = ParseThreadCount(v); },
@@ -309,7 +312,9 @@ frames; sweep_rmse: (1 + sweeps,) float64, the RMSE after the first pass and aft
 Gauss-Seidel sweep (the last is rmse_after); time_seconds; sweeps: Gauss-Seidel sweeps run (0
 without smoothness); iterations:
 active-set changes (LBS) and LM steps (DQS) summed over vertices; num_degenerate, num_pruned,
-num_locked: vertex counts (weight_fit.h).
+num_locked: vertex counts (weight_fit.h); backend: 'builtin' or 'ceres'; on Ceres, the per-vertex
+solves that ended ceres_converged, ceres_no_convergence (iteration cap) or ceres_failed, and
+ceres_report (the BriefReport of the vertex with the most iterations; '' on the builtin backend).
 )doc")
       .def_property_readonly("termination",
                              [](const WeightFitReport& r) { return std::string(WeightFitTerminationName(r.termination)); })
@@ -327,6 +332,11 @@ num_locked: vertex counts (weight_fit.h).
       .def_readonly("num_degenerate", &WeightFitReport::num_degenerate)
       .def_readonly("num_pruned", &WeightFitReport::num_pruned)
       .def_readonly("num_locked", &WeightFitReport::num_locked)
+      .def_property_readonly("backend", [](const WeightFitReport& r) { return std::string(FitBackendName(r.backend)); })
+      .def_readonly("ceres_converged", &WeightFitReport::ceres_converged)
+      .def_readonly("ceres_no_convergence", &WeightFitReport::ceres_no_convergence)
+      .def_readonly("ceres_failed", &WeightFitReport::ceres_failed)
+      .def_readonly("ceres_report", &WeightFitReport::ceres_report)
       .def("__repr__", [](const WeightFitReport& r) {
         char buf[192];
         std::snprintf(buf, sizeof buf, "WeightFitReport('%s', rmse_before=%.4g, rmse_after=%.4g, sweeps=%d)",

@@ -71,6 +71,24 @@ def test_dqs_fit_beats_lbs_fit_on_dqs_frames(problem):
     assert dqs.rmse_after < 1e-3 * dqs.bbox_diagonal
 
 
+def test_ceres_backend_matches_builtin(problem):
+    _, _, prim, skinning = problem
+    rest = prim.positions
+    frames = np.stack([numpy_lbs(s, rest, prim.joint_indices, prim.joint_weights) for s in skinning])
+    ji, jw, builtin = rigsolve.fit_weights(rest, skinning, frames)
+    cji, cjw, ceres = rigsolve.fit_weights(rest, skinning, frames, backend="ceres")
+    assert (builtin.backend, ceres.backend) == ("builtin", "ceres")
+    assert ceres.ceres_converged > 0 and ceres.ceres_report.startswith("vertex ")
+    assert builtin.ceres_converged == 0 and builtin.ceres_report == ""
+    assert ceres.rmse_after < 1e-5
+    n = skinning.shape[1]
+    diff = np.abs(rigsolve.dense_weights(ji, jw, n) - rigsolve.dense_weights(cji, cjw, n))
+    # Vertices whose split is not unique (report.num_degenerate) may differ: nearly all agree.
+    assert np.mean(np.all(diff < 1e-4, axis=1)) > 0.9
+    with pytest.raises(ValueError, match="backend"):
+        rigsolve.fit_weights(rest, skinning, frames, backend="tiny")
+
+
 def test_smoothness_locks_and_mask(problem):
     _, _, prim, skinning = problem
     rest = prim.positions
