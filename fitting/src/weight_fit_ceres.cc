@@ -34,8 +34,11 @@ ceres::Solver::Summary SolveOnSupport(const SubsetResidual& data, std::span<cons
   options.max_num_iterations = max_iterations;
   options.num_threads = 1;
   options.logging_type = ceres::SILENT;
-  options.function_tolerance = 1e-15;  // stop on the step: the weights matter to 1e-9, the cost is tiny
-  options.gradient_tolerance = 1e-20;
+  // Tight enough for weights to ~1e-11 (the cost's curvature in w is about 1 / F); tighter, a solve that
+  // starts at its optimum sees steps whose model change is only rounding, and Ceres ends it as FAILURE
+  // after five such "invalid steps".
+  options.function_tolerance = 1e-12;
+  options.gradient_tolerance = 1e-12;
   options.parameter_tolerance = 1e-12;
   ceres::Solver::Summary summary;
   ceres::Solve(options, &problem, &summary);
