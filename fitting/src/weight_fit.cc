@@ -713,6 +713,20 @@ bool CeresSolveOn(Fit& fit, int v, bool dqs, const VertexTerms& terms, const Wor
   return end != 0;
 }
 
+// Ceres backend, smoothing: the neighbours' joints (allowed ones) join the set at weight zero. The
+// built-in solver reaches them by pricing; here the prior's pull towards them needs them in the set.
+void AddNeighbourJoints(const Workspace& ws, std::vector<int>* set, VectorXd* w) {
+  for (int j : ws.wbar_touched) {
+    const auto it = std::lower_bound(ws.allowed.begin(), ws.allowed.end(), j);
+    if (it == ws.allowed.end() || *it != j) continue;
+    const int a = static_cast<int>(it - ws.allowed.begin());
+    if (std::find(set->begin(), set->end(), a) != set->end()) continue;
+    set->push_back(a);
+    w->conservativeResize(w->size() + 1);
+    (*w)(w->size() - 1) = 0;
+  }
+}
+
 // The Ceres backend's solve of vertex v (WeightFitOptions::backend): the built-in start set, a Ceres solve
 // on the simplex, then at most k weights (the k largest, solved again).
 void SolveCeresVertex(Fit& fit, int v, bool first_pass, bool smooth, bool dqs) {
@@ -727,8 +741,9 @@ void SolveCeresVertex(Fit& fit, int v, bool first_pass, bool smooth, bool dqs) {
   std::vector<int> set;
   VectorXd w;
   StartSet(fit, v, first_pass, ws, &set, &w);
+  if (w.size() != static_cast<Eigen::Index>(set.size())) w = VectorXd::Constant(set.size(), 1.0 / set.size());
+  if (smooth) AddNeighbourJoints(ws, &set, &w);
   const int n = static_cast<int>(set.size());
-  if (w.size() != n) w = VectorXd::Constant(n, 1.0 / n);  // no start row: the uniform one
   bool bad = CeresSolveOn(fit, v, dqs, terms, ws, set, w, &w);
   std::vector<int> order(n);
   std::iota(order.begin(), order.end(), 0);

@@ -112,18 +112,23 @@ struct WeightFitOptions {
   // SimplexManifold (weight_costs.h: w = u ∘ u, u on the unit sphere) with the residual
   // MakeWeightVertexCost (LBS or DQS) scaled by sqrt(c_v / (F s²)), solved by Ceres' Levenberg-Marquardt.
   // Support: the built-in solver's first candidate set (the m best single joints plus the current or
-  // initial joints, within candidates and joint_mask); the built-in pricing of joints outside it is not
-  // done, so such a joint never gets weight. On the manifold a weight can approach zero only linearly,
-  // so the solves run inside an outer active-set loop (weights below 1e-3 re-solved at zero, dropped
-  // ones re-admitted by their multipliers; fitting/src/weight_fit_ceres.h), which ends on exact zeros.
+  // initial joints, within candidates and joint_mask; in smoothing sweeps also the neighbours' joints);
+  // the built-in pricing of joints outside it is not done, so such a joint never gets weight. On the
+  // manifold a weight can approach zero only slowly, so the solves run inside an outer active-set loop
+  // (weights below 1e-3 re-solved at zero, dropped ones re-admitted by their multipliers;
+  // fitting/src/weight_fit_ceres.h), which ends on exact zeros.
   // DQS runs an LBS pass first, as the built-in path does, then DQS from it (no second start from
   // `initial`). More than k non-zero: the k largest kept, renormalised, and solved again (no swap
   // search). Smoothness: the same coloured Gauss-Seidel sweeps, each vertex's problem gaining
   // ρ |w − w̄|² as a ceres::NormalPrior (per-vertex problems keep the fixed order, so the answer does not
   // depend on the thread count; one problem over every vertex would need Ceres' own threads and lose the
-  // colouring's parallel loop). Locks, joint_mask, candidates and confidences as above. Slower than
-  // kBuiltin (autodiff solves per vertex and stage; see report.time_seconds); it checks the built-in
-  // solver and shows the residuals in use.
+  // colouring's parallel loop). Locks, joint_mask, candidates and confidences as above. It checks the
+  // built-in solver and shows the residuals in use. Measured with `rigsolve fit-weights` on CesiumMan's
+  // walk (3,273 vertices, 31 frames, k = 4): on its own frames both reach the OBJ files' float
+  // precision (RMSE 1.98e-7 m against 1.91e-7 m), in 2.25 s against 0.17 s; with --smooth 1e-4, 52 s on 2 threads against 2.7 s on 1 for
+  // builtin, and 7.7 % higher energy (data + smoothness): where pruning to k is common the built-in swap
+  // search finds lower energies (weight_backends_test: +0.2 % RMSE on noisy LBS data with 8 joints; with
+  // no pruning needed, 4 joints and k = 4, the RMSE agrees to 0.02 %).
   FitBackend backend = FitBackend::kBuiltin;
   int max_ceres_iterations = 100;  // per vertex and Ceres solve (>= 1)
   bool report_rmse_before = true;  // false: report.rmse_before is 0 (saves a pass over every vertex and frame)
