@@ -529,6 +529,7 @@ Status FitWeightsFor(const Context& ctx, const Transforms& transforms, const Ski
   wopt.max_influences = o.max_influences;
   wopt.smoothness = ctx.triangles.empty() ? 0 : o.smoothness;
   wopt.num_threads = o.num_threads;
+  wopt.backend = o.backend;
   wopt.runner = ctx.runner;
   wopt.report_rmse_before = false;
   WeightFitProblem wp;
@@ -789,6 +790,7 @@ Status Decompose(const DecomposeProblem& problem, const DecomposeOptions& option
   TransformFitOptions topt;
   topt.method = options.method;
   topt.num_threads = options.num_threads;
+  topt.backend = options.backend;
   topt.runner = pool.get();
   double previous = report.rmse_init;
   int stall = 0;

@@ -65,6 +65,7 @@ Status FitPoses(const Context& ctx, const Skeleton& skeleton, const SkinWeights&
   po.method = ctx.method;
   po.max_iterations = o.pose_max_iterations;
   po.threads = o.num_threads;
+  po.backend = o.backend;
   Result<PoseFitter> fitter = PoseFitter::CreateForMesh(character, po);
   if (!fitter.ok()) return fitter.status().WithContext("Decompose: hierarchy pose fit");
   PoseFitReport report;

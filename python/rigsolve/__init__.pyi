@@ -1193,6 +1193,7 @@ def decompose(
     progress: Callable[[DecomposeProgress], bool | None] | None = None,
     num_bones: int = 0,
     method: Literal["lbs", "dqs"] = "lbs",
+    backend: Literal["builtin", "ceres"] = "builtin",
     max_influences: int = 4,
     smoothness: float = 0.0,
     max_iterations: int = 30,

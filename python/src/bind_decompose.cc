@@ -31,6 +31,8 @@ const OptionTable<DecomposeOptions>& DecomposeTable() {
           .Add("num_bones", &O::num_bones, "B, 1 .. V bones to find (required)")
           .AddEnum("method", &O::method, {{"lbs", SkinningMethod::kLbs}, {"dqs", SkinningMethod::kDqs}},
                    "the skinning the frames are explained by")
+          .AddEnum("backend", &O::backend, {{"builtin", FitBackend::kBuiltin}, {"ceres", FitBackend::kCeres}},
+                   "the solver of every step: 'builtin' (faster) or 'ceres'")
           .Add("max_influences", &O::max_influences, "k, 1 .. 8 non-zero weights per vertex")
           .Add("smoothness", &O::smoothness, ">= 0, Laplacian weight smoothing (needs triangles)")
           .Add("max_iterations", &O::max_iterations, ">= 1 weight/transform alternations")

@@ -125,7 +125,7 @@ def test_bad_shapes_and_options(sequence):
 def test_defaults_are_the_cpp_defaults():
     d = rigsolve.default_options("decompose")
     # DecomposeOptions in decompose.h.
-    assert d == {"num_bones": 0, "method": "lbs", "max_influences": 4, "smoothness": 0.0, "max_iterations": 30,
+    assert d == {"num_bones": 0, "method": "lbs", "backend": "builtin", "max_influences": 4, "smoothness": 0.0, "max_iterations": 30,
                  "tolerance": 1e-4, "patience": 3, "acceleration_depth": 5, "max_bone_swaps": 4,
                  "init_iterations": 10, "init_oversegment": 2.0, "min_cluster_size": 0, "neighbours": 8,
                  "seed": 0, "hierarchy": False, "root_bone": -1, "hierarchy_iterations": 2,
@@ -160,3 +160,17 @@ def test_progress_called_and_stops(sequence):
 
     with pytest.raises(KeyboardInterrupt):
         rigsolve.decompose(rest, frames, num_bones=nb, progress=interrupt)
+
+
+@pytest.mark.parametrize("hierarchy", [False, True])
+def test_ceres_backend_decomposes_as_well(sequence, hierarchy):
+    nb, rest, faces, frames = sequence
+    assert rigsolve.default_options("decompose")["backend"] == "builtin"
+    builtin = rigsolve.decompose(rest, frames, triangles=faces, num_bones=nb, hierarchy=hierarchy)
+    ceres = rigsolve.decompose(rest, frames, triangles=faces, num_bones=nb, hierarchy=hierarchy, backend="ceres")
+    check_consistent(ceres, rest, frames, nb)
+    # Both reach the frames; the rest of the tolerance is the alternation's stopping, not the solver.
+    assert ceres.report.rmse < 1e-3 * ceres.report.bbox_diagonal
+    assert ceres.report.rmse < 2 * builtin.report.rmse + 1e-6 * ceres.report.bbox_diagonal
+    with pytest.raises(ValueError, match="builtin"):
+        rigsolve.decompose(rest, frames, num_bones=nb, backend="lm")

@@ -194,6 +194,17 @@ def main():
         check(f"decompose ({tag}): COLOR_0 only with --error-colors", ("COLOR_0" in glb_attributes(glb)) == hierarchy,
               str(glb_attributes(glb)))
 
+    # decompose on Ceres: every weight, transform and pose fit through a ceres::Problem.
+    glb = os.path.join(out, "decompose_ceres.glb")
+    rep = os.path.join(out, "decompose_ceres.json")
+    rc, so, err = run(args.rigsolve, "decompose", "--rest", frames[0], "--frames", os.path.join(frames_dir, "*.obj"),
+                      "--bones", "6", "--max-iterations", "8", "--fps", str(FPS), "--backend", "ceres", "-o", glb, "--report", rep)
+    check("decompose --backend ceres runs", rc == 0 and os.path.exists(glb), err)
+    if rc == 0:
+        r = json.load(open(rep))
+        e, err = playback(glb, "dec_ceres_play")
+        check("decompose --backend ceres: named in the report, error small", r["backend"] == "ceres" and e < 0.01, f"{e} {err}")
+
     # Bad input: exit 1 and one message line naming the problem.
     def bad(name, needle, *cmd):
         rc, _, err = run(args.rigsolve, *cmd)

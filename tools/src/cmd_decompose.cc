@@ -50,6 +50,7 @@ int RunDecompose(const DecomposeOptions& options) {
   opt.seed = options.seed;
   opt.hierarchy = options.hierarchy;
   opt.num_threads = options.threads;
+  opt.backend = *ParseFitBackend(options.backend);  // CLI11 checked the spelling
   ProgressBar bar("decompose:");
   opt.progress = [&](const DecomposeProgress& p) {
     const int total = p.stage == "init" ? options.bones : p.stage == "alternate" ? options.max_iterations : 3;
@@ -105,7 +106,8 @@ int RunDecompose(const DecomposeOptions& options) {
     nlohmann::json json = {{"rest", options.rest}, {"frames", seq->files.size()}, {"vertices", nv},
                            {"bones", options.bones}, {"bones_used", report.num_bones_used},
                            {"bones_reseeded", report.num_reseeded}, {"hierarchy", options.hierarchy},
-                           {"method", options.method}, {"max_influences", options.max_influences},
+                           {"method", options.method}, {"backend", options.backend},
+                           {"max_influences", options.max_influences},
                            {"seed", options.seed}, {"fps", options.fps}, {"diagonal", report.bbox_diagonal},
                            {"rmse_init", report.rmse_init}, {"rmse_free", report.rmse_free}, {"rmse", report.rmse},
                            {"rmse_relative", report.rmse / diagonal}, {"max_error", report.max_error},

@@ -104,6 +104,7 @@ struct DecomposeOptions {
   int bones = 0;                    // > 0
   bool hierarchy = false;           // infer a joint tree and re-fit with it as a constraint
   std::string method = "lbs";       // lbs | dqs
+  std::string backend = "builtin";  // builtin | ceres
   int max_influences = 4;
   int max_iterations = 30;
   double fps = 30;

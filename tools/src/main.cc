@@ -178,6 +178,9 @@ int main(int argc, char** argv) {
   decompose_cmd->add_option("--bones", decompose.bones, "Number of bones")->required()->check(Positive());
   decompose_cmd->add_flag("--hierarchy", decompose.hierarchy, "Infer a joint hierarchy and re-fit with it as a constraint");
   decompose_cmd->add_option("--method", decompose.method, "Skinning method")->check(CLI::IsMember({"lbs", "dqs"}))->capture_default_str();
+  decompose_cmd->add_option("--backend", decompose.backend,
+                            "builtin: rigsolve's solvers (faster, measured); ceres: every weight, transform and pose fit on Ceres")
+      ->check(CLI::IsMember({"builtin", "ceres"}))->capture_default_str();
   decompose_cmd->add_option("--max-influences", decompose.max_influences, "Influences per vertex")->check(CLI::Range(1, 8))->capture_default_str();
   decompose_cmd->add_option("--max-iterations", decompose.max_iterations, "Alternations of the weight and transform fits")
       ->check(Positive())->capture_default_str();

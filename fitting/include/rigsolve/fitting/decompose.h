@@ -69,6 +69,7 @@
 #include <string>
 #include <vector>
 
+#include "rigsolve/fitting/fit_backend.h"
 #include "rigsolve/rig/pose.h"
 #include "rigsolve/rig/skeleton.h"
 #include "rigsolve/rig/status.h"
@@ -112,6 +113,10 @@ struct DecomposeOptions {
   int hierarchy_iterations = 2;                // weight/pose alternations after the first pose fit, >= 0
   int pose_max_iterations = 50;                // PoseFitter iterations per frame, >= 1
   int num_threads = 1;                         // >= 1
+  // The solver of every step: the weight fits (WeightFitOptions::backend), the transform refinements
+  // (TransformFitOptions::backend) and the hierarchy's pose fits (PoseFitOptions::backend). kBuiltin is
+  // the default and the faster (docs/benchmarks.md "Backends side by side").
+  FitBackend backend = FitBackend::kBuiltin;
   DecomposeProgressCallback progress;          // false stops (the result so far is kept, not an error)
 };
 
