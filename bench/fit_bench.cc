@@ -11,6 +11,8 @@
 #include <tuple>
 
 #include "common/tree_character.h"
+#include "fitting/fit_fixtures.h"
+#include "rigsolve/fitting/weight_fit.h"
 #include "rigsolve/fitting/pose_fit.h"
 #include "rigsolve/io/gltf.h"
 #include "rigsolve/skin/skin_mesh.h"
@@ -153,12 +155,13 @@ BENCHMARK(BM_TreeSequence)->Arg(4)->Arg(8)->Arg(16)->Unit(benchmark::kMillisecon
 
 // Backends side by side (docs/benchmarks.md): the same warm-started frames, and a 30-frame window with
 // smoothness, on the built-in solver and on Ceres. Args: case, backend (0 builtin, 1 ceres), and for
-// Ceres the linear solver (0 the default, SPARSE_NORMAL_CHOLESKY; 1 DENSE_NORMAL_CHOLESKY; 2 DENSE_QR).
+// Ceres the linear solver (0 the default: PoseFitOptions::ceres_linear_solver; 1 SPARSE_NORMAL_CHOLESKY;
+// 2 DENSE_QR).
 PoseFitOptions BackendOptions(const benchmark::State& state, SkinningMethod method) {
   PoseFitOptions options;
   options.method = method;
   options.backend = state.range(1) ? FitBackend::kCeres : FitBackend::kBuiltin;
-  if (state.range(2) == 1) options.ceres_linear_solver = ceres::DENSE_NORMAL_CHOLESKY;
+  if (state.range(2) == 1) options.ceres_linear_solver = ceres::SPARSE_NORMAL_CHOLESKY;
   if (state.range(2) == 2) options.ceres_linear_solver = ceres::DENSE_QR;
   return options;
 }
@@ -179,7 +182,7 @@ BENCHMARK(BM_BackendFrame)
     ->Args({0, 0, 0})->Args({0, 1, 0})->Args({0, 1, 1})->Args({0, 1, 2})
     ->Args({1, 0, 0})->Args({1, 1, 0})->Args({1, 1, 1})
     ->Args({2, 0, 0})->Args({2, 1, 0})->Args({2, 1, 1})
-    ->Args({3, 0, 0})->Args({3, 1, 0})
+    ->Args({3, 0, 0})->Args({3, 1, 0})->Args({3, 1, 1})
     ->Unit(benchmark::kMillisecond);
 
 // CesiumMan's walk, 30 frames as one window with smoothness (a smoothing pass), each frame starting
@@ -210,6 +213,28 @@ void BM_BackendWindow(benchmark::State& state) {
   state.counters["converged"] = report.status == PoseFitStatus::kConverged;
   state.SetLabel(std::string("cesiumman lbs, 30-frame window") + (state.range(1) ? " ceres" : " builtin"));
 }
+// The weight fit of the size: 10,000 vertices x 20 frames x 30 joints (LBS, exact frames of a
+// random tree, k = 4), from scratch, on each backend. One fit per row (the Ceres one takes seconds).
+void BM_BackendWeights(benchmark::State& state) {
+  static const testing::FitScene scene = testing::MakeFitScene(30, 10000, 20, SkinningMethod::kLbs, 11);
+  WeightFitProblem problem;
+  problem.rest = &scene.rest;
+  problem.skinning = scene.skinning;
+  problem.frames = scene.frames;
+  WeightFitOptions options;
+  options.backend = state.range(1) ? FitBackend::kCeres : FitBackend::kBuiltin;
+  double rmse = 0;
+  for (auto _ : state) {
+    SkinWeights weights;
+    WeightFitReport report;
+    if (!FitWeights(problem, options, &weights, &report).ok()) std::abort();
+    rmse = report.rmse_after / scene.diagonal;
+  }
+  state.counters["rmse_rel"] = rmse;
+  state.SetLabel(std::string("weights 10k x 20 frames x 30 joints") + (state.range(1) ? " ceres" : " builtin"));
+}
+BENCHMARK(BM_BackendWeights)->Args({0, 0, 0})->Args({0, 1, 0})->Unit(benchmark::kMillisecond)->Iterations(1);
+
 BENCHMARK(BM_BackendWindow)->Args({0, 0, 0})->Args({0, 1, 0})->Unit(benchmark::kMillisecond);
 
 }  // namespace

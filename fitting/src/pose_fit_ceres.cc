@@ -256,9 +256,14 @@ void AddPriors(const PoseFitProblem& fit, const PoseFitOptions& o, const PoseBlo
 
 // Levenberg-Marquardt with the fitter's budget, tolerances and radius; measured defaults for the linear
 // solver (docs/benchmarks.md "Backends side by side").
-ceres::Solver::Options SolverOptions(const PoseFitOptions& o, double radius) {
+ceres::Solver::Options SolverOptions(const PoseFitOptions& o, int window, double radius) {
   ceres::Solver::Options so;
-  so.linear_solver_type = o.ceres_linear_solver ? *o.ceres_linear_solver : ceres::SPARSE_NORMAL_CHOLESKY;
+  // Measured (fit_bench BM_BackendFrame / BM_BackendWindow): one frame in square-root form is a small
+  // dense problem (dense normal Cholesky 20-25 % faster than sparse); per-observation blocks and windows
+  // are sparse (sparse 20 % faster on a frame with a robust loss; dense is cubic in a window's size).
+  const bool small_dense = window == 1 && o.loss.type == RobustLoss::kNone;
+  so.linear_solver_type = o.ceres_linear_solver ? *o.ceres_linear_solver
+                                                : small_dense ? ceres::DENSE_NORMAL_CHOLESKY : ceres::SPARSE_NORMAL_CHOLESKY;
   so.minimizer_type = ceres::TRUST_REGION;
   so.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
   so.max_num_iterations = o.max_iterations;
@@ -346,7 +351,7 @@ Status CeresWindowSolver::Solve(std::span<const WindowFrame> frames, int first_f
                                               std::to_string(first_frame + w - 1));
   }
 
-  ceres::Solver::Options so = SolverOptions(o, radius);
+  ceres::Solver::Options so = SolverOptions(o, w, radius);
   std::vector<FrameStats> current;
   // With update_state_every_iteration the blocks hold the accepted point when the callback runs.
   // In square-root form the last point evaluated before a successful step's callback is that step's:

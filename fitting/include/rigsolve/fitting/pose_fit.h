@@ -179,8 +179,8 @@ struct PoseFitOptions {
   // (tests/fitting/pose_backends_test.cc: 3-7 % lower RMSE for the built-in solver on frames posed far
   // beyond ±0.2 rad limits).
   FitBackend backend = FitBackend::kBuiltin;
-  // Ceres' linear solver; unset: SPARSE_NORMAL_CHOLESKY (measured: as fast as DENSE_NORMAL_CHOLESKY on
-  // one frame, and the only fast one for windows; DENSE_QR is 20x slower on a 30-frame window).
+  // Ceres' linear solver; unset, as measured fastest: DENSE_NORMAL_CHOLESKY for one frame without a
+  // robust loss, else SPARSE_NORMAL_CHOLESKY (the dense solvers factor a whole window as one matrix).
   std::optional<ceres::LinearSolverType> ceres_linear_solver;
   // Extra residuals (feet on the floor, symmetry, a learned prior), called once per window; they need
   // backend kCeres (Validate fails otherwise: the built-in solver has no ceres::Problem to add them to).

@@ -123,12 +123,10 @@ struct WeightFitOptions {
   // ρ |w − w̄|² as a ceres::NormalPrior (per-vertex problems keep the fixed order, so the answer does not
   // depend on the thread count; one problem over every vertex would need Ceres' own threads and lose the
   // colouring's parallel loop). Locks, joint_mask, candidates and confidences as above. It checks the
-  // built-in solver and shows the residuals in use. Measured with `rigsolve fit-weights` on CesiumMan's
-  // walk (3,273 vertices, 31 frames, k = 4): on its own frames both reach the OBJ files' float
-  // precision (RMSE 1.98e-7 m against 1.91e-7 m), in 2.25 s against 0.17 s; with --smooth 1e-4, 52 s on 2 threads against 2.7 s on 1 for
-  // builtin, and 7.7 % higher energy (data + smoothness): where pruning to k is common the built-in swap
-  // search finds lower energies (weight_backends_test: +0.2 % RMSE on noisy LBS data with 8 joints; with
-  // no pruning needed, 4 joints and k = 4, the RMSE agrees to 0.02 %).
+  // built-in solver and shows the residuals in use; it is 17.6 times slower (docs/benchmarks.md
+  // "Backends side by side": 10k vertices x 20 frames x 30 joints), hence not the default. Where pruning
+  // to k is common the built-in swap search finds lower energies (weight_backends_test: +0.2 % RMSE on
+  // noisy LBS data with 8 joints; with no pruning needed, 4 joints and k = 4, the RMSE agrees to 0.02 %).
   FitBackend backend = FitBackend::kBuiltin;
   int max_ceres_iterations = 100;  // per vertex and Ceres solve (>= 1)
   bool report_rmse_before = true;  // false: report.rmse_before is 0 (saves a pass over every vertex and frame)

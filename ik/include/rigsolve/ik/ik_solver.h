@@ -47,8 +47,8 @@
 // built once per solver and reused (the same analytic cost function, box bounds through
 // SetParameterLowerBound / UpperBound, DENSE_QR, Ceres' Levenberg-Marquardt, one ceres::Solve per
 // attempt). kBuiltin is the default because, as measured (docs/benchmarks.md, "Backends side by side":
-// the TRAC-IK protocol on the 7-DOF arms, the 24-joint tail and the humanoid, 5 ms budget), it is 4.7 to
-// 35 times faster on the median and succeeds within the budget at least as often on every row, and because
+// the TRAC-IK protocol on the 7-DOF arms, the 24-joint tail and the humanoid, 5 ms budget), it is 4.3 to
+// 30 times faster on the median and succeeds within the budget at least as often on every row, and because
 // ceres::Solve allocates on every call (it builds its reduced program, evaluator and linear solver each
 // time) where runtime code must not allocate per solve. kCeres is a reference.
 //
