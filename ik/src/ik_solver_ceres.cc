@@ -69,12 +69,10 @@ class CeresBackend final : public IkCeresBackend {
         scratch_(std::max(s->m, 1), 0.0),
         base_{s->local},
         user_terms_(static_cast<bool>(s->options.user_terms)),
-        cost_(s, &use_regularization_),
         callback_(s, x_.data(), &scratch_) {
-    ceres::Problem::Options po;
-    po.cost_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
-    problem_ = std::make_unique<ceres::Problem>(po);
-    problem_->AddResidualBlock(&cost_, nullptr, x_.data());
+    // The problem owns every cost function, the solver's and the user terms' alike (Ceres' default).
+    problem_ = std::make_unique<ceres::Problem>();
+    problem_->AddResidualBlock(new IkCostFunction(s, &use_regularization_), nullptr, x_.data());
     for (int i = 0; i < s->n; ++i) {
       if (std::isfinite(s->lower[i])) problem_->SetParameterLowerBound(x_.data(), i, s->lower[i]);
       if (std::isfinite(s->upper[i])) problem_->SetParameterUpperBound(x_.data(), i, s->upper[i]);
@@ -133,7 +131,6 @@ class CeresBackend final : public IkCeresBackend {
   Pose base_;               // IkUserTermContext::base: the current solve's pose
   bool user_terms_ = false;  // the options held user terms when the problem was built
   bool use_regularization_ = false;
-  IkCostFunction cost_;
   ToleranceCallback callback_;
   std::unique_ptr<ceres::Problem> problem_;
 };

@@ -290,7 +290,9 @@ TEST(RobustLosses, MatchCeresLossesAndParse) {
       const double value = RobustRho(*loss, s, &d);
       EXPECT_NEAR(value, rho[0], 1e-12 * (1 + rho[0])) << text << " s=" << s;
       EXPECT_NEAR(d, rho[1], 1e-9) << text << " s=" << s;
-      if (s < 1e-5) EXPECT_NEAR(value, s, 0.05 * s + 1e-15) << text << ": ρ(s) ≈ s near zero";
+      if (s < 1e-5) {
+        EXPECT_NEAR(value, s, 0.05 * s + 1e-15) << text << ": ρ(s) ≈ s near zero";
+      }
     }
   }
   EXPECT_EQ(MakeCeresLoss(RobustLoss{}), nullptr);

@@ -122,7 +122,9 @@ struct PoseFitTermContext {
   // The pose frame f starts from: joints without parameters keep its values (SkinnedPoint's base).
   const Pose& base(int f) const { return *bases[f]; }
 
-  std::vector<std::vector<std::vector<double>>>* storage = nullptr;  // [frame][block] values
+  // Set by the fitter, read through block(), BlocksFor() and base(): each frame's block values (Ceres
+  // parameter blocks, [frame][block]) and starting poses.
+  std::vector<std::vector<std::vector<double>>>* storage = nullptr;
   std::vector<const Pose*> bases;
 };
 // Adds terms to the window's problem; a non-OK status ends Fit with that status (poses untouched).

@@ -115,7 +115,8 @@
 // User terms (IkSolverOptions::user_terms). A callback adds residual blocks of the caller's own (ik_costs.h
 // makes IK ones; any ceres::CostFunction will do) to the Ceres backend's problem, over the solver's
 // parameter block; it runs once, when that problem is built (Create, and SetOptions whenever the old or
-// the new options hold user terms). User terms need backend = IkBackend::kCeres: with kBuiltin,
+// the new options hold user terms). The problem owns the cost and loss functions added (Ceres' default
+// ownership). User terms need backend = IkBackend::kCeres: with kBuiltin,
 // IsValid / Validate reject them (kInvalidArgument), since the built-in solver has no ceres::Problem.
 // With user terms an attempt does not stop when the targets come within tolerance (the user terms
 // would be left unminimised): Ceres runs to its own convergence (function_tolerance, gradient_tolerance,
