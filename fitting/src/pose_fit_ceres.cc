@@ -21,9 +21,8 @@ using Storage = std::vector<std::vector<std::vector<double>>>;  // [frame][block
 // residual [r; rest] has the data term's cost. Ceres then sees the same cost, gradient and Gauss-Newton
 // model as from 3 V per-vertex rows, at the size of the frame's parameters.
 struct FrameSquareRoot {
-  bool have_cost = false, have_jacobian = false;
-  double cost = 0;
-  FrameStats stats;  // of the point it was computed at
+  bool ready = false;  // computed at the current point
+  FrameStats stats;    // of that point (stats.cost: the data term's cost)
   Eigen::MatrixXd a;
   Eigen::VectorXd r;
   double rest = 0;
@@ -60,9 +59,9 @@ class PrepareFrames final : public ceres::EvaluationCallback {
                 std::span<const WindowFrame> frames, const Storage& storage, bool square_root)
       : problem_(problem), blocks_(blocks), loss_(loss), frames_(frames), storage_(storage), square_root_(square_root),
         states_(square_root ? 0 : frames.size(), problem.MakeJointState()), roots_(frames.size()) {}
-  void PrepareForEvaluation(bool evaluate_jacobians, bool new_evaluation_point) override {
+  void PrepareForEvaluation(bool /*evaluate_jacobians*/, bool new_evaluation_point) override {
     for (size_t f = 0; f < frames_.size(); ++f) {
-      if (new_evaluation_point) roots_[f].have_cost = roots_[f].have_jacobian = false;
+      if (new_evaluation_point) roots_[f].ready = false;
       if (!square_root_) {
         if (!new_evaluation_point) continue;
         const std::vector<double> x = blocks_.JoinParams(storage_[f]);
@@ -72,13 +71,12 @@ class PrepareFrames final : public ceres::EvaluationCallback {
       // The normal equations come with the cost (the built-in solver's evaluation computes both), even
       // when Ceres asks for the cost only: it asks for the Jacobian next at every accepted candidate.
       FrameSquareRoot& root = roots_[f];
-      if (root.have_jacobian) continue;
+      if (root.ready) continue;
       const std::vector<double> x = blocks_.JoinParams(storage_[f]);
       const WindowFrame& frame = frames_[f];
       root.ok = problem_.Evaluate(x.data(), *frame.base, *frame.y, frame.missing, loss_, &h_, &g_, &root.stats);
-      root.cost = root.stats.cost;
-      root.have_cost = root.have_jacobian = true;
-      if (root.ok) FactorFrame(h_, g_, root.cost, &root);
+      root.ready = true;
+      if (root.ok) FactorFrame(h_, g_, root.stats.cost, &root);
     }
   }
   bool square_root() const { return square_root_; }
@@ -109,12 +107,7 @@ class FrameDataCost final : public ceres::CostFunction {
                 double** jacobians) const override {
     const FrameSquareRoot& root = prepared_.root(f_);
     const int n = blocks_.num_params();
-    if (!root.ok) return false;
-    if (!root.have_jacobian) {  // a cost-only evaluation: any residual of the right norm
-      std::fill(residuals, residuals + n, 0.0);
-      residuals[n] = std::sqrt(2 * root.cost);
-      return std::isfinite(residuals[n]);
-    }
+    if (!root.ready || !root.ok) return false;
     std::copy(root.r.data(), root.r.data() + n, residuals);
     residuals[n] = root.rest;
     if (!jacobians) return true;

@@ -31,13 +31,7 @@ Fitted FitWith(FitBackend backend, const WeightFitProblem& p, WeightFitOptions o
   return out;
 }
 
-WeightFitProblem ProblemFor(const FitScene& s) {
-  WeightFitProblem p;
-  p.rest = &s.rest;
-  p.skinning = s.skinning;
-  p.frames = s.frames;
-  return p;
-}
+using testing::ProblemFor;
 
 double MaxWeightDifference(const SkinWeights& a, const SkinWeights& b, int joints) {
   return (DenseWeights(a, joints, true) - DenseWeights(b, joints, true)).cwiseAbs().maxCoeff();

@@ -1,4 +1,5 @@
-// The weight fits' shared fixture: a noisy tube on a chain, and the weights' roughness over its edges.
+// The weight fits' shared fixtures: a generated scene as a problem, a noisy tube on a chain, and the
+// weights' roughness over its edges.
 #pragma once
 
 #include <random>
@@ -40,6 +41,15 @@ inline NoisyTube MakeNoisyTube(double noise) {
     t.frames.push_back(out);
   }
   return t;
+}
+
+// A generated scene's frames with its true skinning matrices.
+inline WeightFitProblem ProblemFor(const FitScene& s) {
+  WeightFitProblem p;
+  p.rest = &s.rest;
+  p.skinning = s.skinning;
+  p.frames = s.frames;
+  return p;
 }
 
 inline WeightFitProblem ProblemForTube(const NoisyTube& t) {

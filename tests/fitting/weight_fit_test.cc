@@ -26,13 +26,7 @@ using testing::NoisyTube;
 using testing::ProblemForTube;
 using testing::Roughness;
 
-WeightFitProblem ProblemFor(const FitScene& s) {
-  WeightFitProblem p;
-  p.rest = &s.rest;
-  p.skinning = s.skinning;
-  p.frames = s.frames;
-  return p;
-}
+using testing::ProblemFor;
 
 int JointsOf(const FitScene& s) { return s.skeleton.num_joints(); }
 

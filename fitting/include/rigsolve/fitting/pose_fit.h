@@ -172,7 +172,7 @@ struct PoseFitOptions {
   //  - no robust loss: one block per frame holding the data term in square-root form, [r; ρ] with AᵀA
   //    the built-in solver's Gauss-Newton matrix and Aᵀr its gradient (pivoted LDLᵀ), so Ceres minimises
   //    the same cost with the same Gauss-Newton model at the size of the frame's parameters (3 V rows
-  //    per frame would make Ceres' J'J the bulk of the time: 8x the built-in solver on CesiumMan);
+  //    per frame, as the robust path below has, cost 13x the built-in solver's time);
   //  - a robust loss: one block per observation and frame (analytic Jacobian, the built-in solver's
   //    derivatives) with the Ceres loss function and the confidence as ceres::ScaledLoss: Ceres' own
   //    robust treatment (its Triggs correction included), at 13x the built-in solver's time.
